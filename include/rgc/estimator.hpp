@@ -1,0 +1,108 @@
+#pragma once
+/// \file estimator.hpp
+/// Bayesian compliance filter over X = (P, V) in {0,1}^2 (Sec. 4.7, App. A.4-A.5).
+/// State order: compliance_state.hpp. Computed in log space (log-sum-exp), so the belief never
+/// underflows to all zeros.
+#include <array>
+
+#include <Eigen/Core>
+
+#include "rgc/compliance_state.hpp"
+#include "rgc/types.hpp"
+
+namespace rgc {
+
+/// What the filter observes.
+enum class ObservationFeatures {
+  ErrorVector,  ///< paper, Eq. (15): z = [e; ed] in R^6
+  LogNorms,     ///< prototype: z = log([|e|, |ed|, |F_h - U_v|] + 1e-10) in R^3
+};
+
+/// How the rows/columns of Tables 3-5 are read (see compliance_state.hpp and docs/estimator.md).
+enum class TableLabeling {
+  Paper,      ///< rows and columns labeled (0,0), (0,1), (1,0), (1,1) as printed in the paper
+  Prototype,  ///< the prototype's reading: (0,0), (1,0), (0,1), (1,1)
+};
+
+/// What drives the transition logits.
+enum class TransitionInput {
+  WrenchNorms,  ///< paper, Eq. (60): eta = a |U_p| + b |U_v| + c
+  Prototype,    ///< prototype: eta = a (0.2 |U_p|) + b s + c, s = 1 while the robot speaks
+};
+
+constexpr int kMaxObservationDim = 6;
+using ObsVec = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxObservationDim, 1>;
+using ObsMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxObservationDim, kMaxObservationDim>;
+
+/// Parameters of the compliance filter. Matrices are indexed [from][to] in rgc's state order
+/// (compliance_state.hpp) after `labeling` has been applied by `validate()`/the loaders.
+struct EstimatorParams {
+  double rate_hz = 100.0;                 ///< [Hz] filter rate, independent of the control rate
+  /// [s] the step the transition tables were learned at; the transition matrix is rescaled to
+  /// the actual filter step dt as T^(dt / transition_dt_s).
+  double transition_dt_s = 0.01;
+  ObservationFeatures features = ObservationFeatures::ErrorVector;
+  TableLabeling labeling = TableLabeling::Paper;
+  TransitionInput transition_input = TransitionInput::WrenchNorms;
+  Mat4 a, b, c;                           ///< Tables 3-5, as printed (rows X_{t-1}, columns X_t)
+  std::array<ObsVec, kNumComplianceStates> mean;        ///< mu_ij, rgc state order
+  std::array<ObsMat, kNumComplianceStates> covariance;  ///< Sigma_ij, rgc state order, SPD
+  /// Prototype option: each covariance is scaled by cov_scale_ref_dt / dt before use (0 = off).
+  double cov_scale_ref_dt = 0.0;
+  /// Prototype option: exponential smoothing of P_hat, V_hat at this rate [1/s] (0 = off).
+  double output_smoothing_rate = 0.0;
+
+  /// The paper's defaults (Tables 3-5, ErrorVector features with the documented Gaussians).
+  static EstimatorParams paper_defaults();
+  /// The prototype's choices (LogNorms features and their Gaussians from the notes, its labeling,
+  /// transition input, covariance scaling and output smoothing).
+  static EstimatorParams prototype_defaults();
+  /// \throws ConfigError naming the field: non-positive rate, non-SPD covariance, wrong sizes, NaN.
+  void validate() const;
+  int observation_dim() const noexcept { return features == ObservationFeatures::ErrorVector ? 6 : 3; }
+};
+
+/// Inputs of one estimator call (from the control tick).
+struct EstimatorInput {
+  Vec3 e;          ///< [m] x_ref - x
+  Vec3 ed;         ///< [m/s] xd_ref - xd
+  Vec3 F_h;        ///< [N] human force
+  Vec3 U_p_prev;   ///< [N] previous physical wrench (U_{t-1})
+  Vec3 U_v_prev;   ///< [N] previous verbal wrench
+  bool speaking = false;
+};
+
+class ComplianceEstimator {
+ public:
+  explicit ComplianceEstimator(const EstimatorParams& params);  ///< validates; \throws ConfigError
+  /// Uniform belief, clears the rate accumulator.
+  void reset() noexcept;
+  /// Advance the filter clock by dt [s] (the control step). Runs one prediction + update each
+  /// time 1/rate_hz has accumulated (at most a few per call; extra steps are dropped and counted).
+  /// Returns true if a filter step ran. noexcept, allocation-free.
+  bool advance(double dt, const EstimatorInput& in) noexcept;
+  /// One filter step of length dt [s] right now (prediction Eq. 17-18 with the rescaled
+  /// transitions, then update Eq. 19 with the Gaussian likelihoods). noexcept, allocation-free.
+  void filter_step(double dt, const EstimatorInput& in) noexcept;
+
+  const Eigen::Vector4d& belief() const noexcept { return belief_; }  ///< pi, rgc state order
+  double P_hat() const noexcept { return P_hat_; }  ///< Eq. (20) (smoothed if configured)
+  double V_hat() const noexcept { return V_hat_; }  ///< Eq. (21) (smoothed if configured)
+  const EstimatorParams& params() const noexcept { return params_; }
+
+  /// The 4x4 transition matrix [from][to] for these inputs and step (rows sum to 1).
+  Mat4 transition_matrix(double dt, const EstimatorInput& in) const noexcept;
+  /// Log-likelihoods log N(z; mu_i, Sigma_i) of the observation built from `in`, for each state.
+  Eigen::Vector4d log_likelihoods(double dt, const EstimatorInput& in) const noexcept;
+
+ private:
+  EstimatorParams params_;
+  Eigen::Vector4d belief_;
+  double P_hat_ = 0.5, V_hat_ = 0.5;
+  double accumulator_ = 0.0;
+  // Precomputed per state: Cholesky factor of Sigma (at the reference dt) and log-normalizer.
+  std::array<ObsMat, kNumComplianceStates> chol_;
+  std::array<double, kNumComplianceStates> log_norm_{};
+};
+
+}  // namespace rgc

@@ -1,0 +1,124 @@
+#pragma once
+/// \file trajectory.hpp
+/// The reference curve gamma(s) (Sec. 4.5, App. A.1) and nearest-point projection (Eqs. 48-49),
+/// plus the out-and-back passes and repetitions of the exercise.
+///
+/// gamma is a parametric cubic spline through the reference samples, parameterized by time
+/// s in [0, S] [s], so gamma'(s) is the reference velocity [m/s]. The spline is rest-to-rest
+/// (gamma'(0) = gamma'(S) = 0, clamped end conditions).
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "rgc/types.hpp"
+
+namespace rgc {
+
+/// Options of `ReferenceTrajectory::from_cycles` (App. A.1).
+struct CycleOptions {
+  int samples_per_cycle = 1000;  ///< N: each cycle resampled to N uniform samples (A.1 step 2)
+  /// Cycle boundaries are the neutral (rest) poses: local minima of the distance from the
+  /// recording's first sample, separated by at least this long [s].
+  double min_cycle_duration_s = 1.0;
+  /// A minimum counts as "neutral" when it is within this fraction of the largest excursion.
+  double neutral_fraction = 0.2;
+};
+
+/// Options of `ReferenceTrajectory::project`.
+struct ProjectionOptions {
+  double local_window_s = 0.25;  ///< [s] half-width of the warm-started local search in s
+  /// [m] the local answer is rejected (and a global search run) when it is this much farther
+  /// from x than the best of a coarse global scan (the "jump test").
+  double jump_tolerance_m = 0.01;
+  int global_samples = 200;      ///< coarse samples of the global scan
+};
+
+/// Result of a projection: s* and (x_ref, xd_ref) = (gamma(s*), gamma'(s*)) (Eq. 49).
+struct Projection {
+  double s = 0.0;    ///< [s] s* in [0, S]
+  Vec3 x_ref;        ///< [m] gamma(s*), in base
+  Vec3 xd_ref;       ///< [m/s] gamma'(s*), in base (direction of the forward pass)
+  bool global = false;  ///< true if this call fell back to the global search
+};
+
+/// Warm-start memory of the projection; one per user of the trajectory.
+struct ProjectionState {
+  double s_prev = 0.0;
+  bool initialized = false;
+};
+
+class ReferenceTrajectory {
+ public:
+  /// Spline through `points` (K x 3, [m], base frame) at times `s` (K, strictly increasing, [s],
+  /// shifted so s[0] = 0). Clamped: zero velocity at both ends. \throws InvalidArgument.
+  static ReferenceTrajectory from_points(const std::vector<double>& s, const Eigen::MatrixX3d& points);
+  /// App. A.1 from a raw recording of several demonstration cycles (neutral -> full extension ->
+  /// back): segment, resample each to N, average, split halves, reverse the backward half and
+  /// average with the forward half, fit the spline. The result is one forward pass, duration S.
+  static ReferenceTrajectory from_cycles(const std::vector<double>& t, const Eigen::MatrixX3d& x,
+                                         const CycleOptions& options = {});
+  /// A recorded path CSV with columns p_x, p_y, p_z (optional t, v_*; 100 Hz assumed without t),
+  /// like shared/data/reference_path.csv. With `start`, shifted so that gamma(0) = start.
+  /// \throws Error naming the file and the row or column at fault.
+  static ReferenceTrajectory from_csv(const std::string& path, const std::optional<Vec3>& start = std::nullopt);
+
+  double duration() const noexcept;  ///< S [s]
+  double length() const noexcept;    ///< arc length of gamma [m]
+  /// gamma(s) and gamma'(s); s is clamped to [0, S]. noexcept, allocation-free.
+  void evaluate(double s, Vec3& position, Vec3& velocity) const noexcept;
+  /// Eqs. (48)-(49): s* = argmin_s |x - gamma(s)| on the spline itself. Warm-started from
+  /// `state` with a bounded local search; a global search when the local answer fails the jump
+  /// test or `state` is not initialized. Updates `state`. noexcept, allocation-free.
+  Projection project(const Vec3& x, ProjectionState& state) const noexcept;
+
+  /// Knots and per-segment cubic coefficients, for the NumPy oracle and plots:
+  /// segment k covers [s_k, s_{k+1}] and gamma(s) = c0 + c1 u + c2 u^2 + c3 u^3 with u = s - s_k.
+  const std::vector<double>& knots() const noexcept;
+  /// (4 K-1) x 3: rows 4k..4k+3 are c0..c3 of segment k.
+  const Eigen::MatrixX3d& coefficients() const noexcept;
+
+  const ProjectionOptions& projection_options() const noexcept;
+  void set_projection_options(const ProjectionOptions& options);  ///< \throws ConfigError
+
+ private:
+  ReferenceTrajectory() = default;
+  std::vector<double> knots_;
+  Eigen::MatrixX3d coeffs_;
+  std::vector<double> cumulative_length_;  // arc length at each knot (for length(), progress)
+  ProjectionOptions projection_;
+};
+
+/// Where the exercise is: the pass (out along gamma, back along it reversed), the repetition
+/// count and completion. On the back pass the reference velocity is -gamma'(s*).
+struct ExerciseProgress {
+  int repetition = 0;       ///< completed out-and-back repetitions
+  bool outward = true;      ///< true on the forward pass (s increasing)
+  double progress = 0.0;    ///< [0, 1] fraction of the whole exercise done
+  bool completed = false;   ///< all repetitions done
+};
+
+/// Options of `PassTracker`.
+struct PassOptions {
+  int repetitions = 3;              ///< R out-and-back repetitions
+  double end_tolerance_s = 0.1;     ///< [s] s* within this of S (or of 0) turns the pass
+};
+
+/// Turns the stream of s* into passes and repetitions (allocation-free).
+class PassTracker {
+ public:
+  explicit PassTracker(double duration_s, PassOptions options = {});  ///< \throws ConfigError
+  void reset() noexcept;
+  /// Feed the latest s*; returns the updated progress.
+  const ExerciseProgress& update(double s_star) noexcept;
+  const ExerciseProgress& progress() const noexcept { return progress_; }
+  /// +1 on the outward pass, -1 on the way back: the sign applied to gamma'(s*).
+  double direction() const noexcept { return progress_.outward ? 1.0 : -1.0; }
+  const PassOptions& options() const noexcept { return options_; }
+
+ private:
+  double duration_;
+  PassOptions options_;
+  ExerciseProgress progress_;
+};
+
+}  // namespace rgc
