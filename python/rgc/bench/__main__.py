@@ -1,0 +1,5 @@
+import sys
+
+from rgc.bench import main
+
+sys.exit(main())
