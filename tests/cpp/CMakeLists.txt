@@ -7,6 +7,7 @@ file(GLOB RGC_TEST_SUPPORT CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/support
 if(RGC_TEST_SUPPORT)
   add_library(rgc_test_support STATIC ${RGC_TEST_SUPPORT})
   target_link_libraries(rgc_test_support PUBLIC rgc::core GTest::gtest PRIVATE rgc_warnings)
+  target_include_directories(rgc_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 endif()
 foreach(src ${RGC_TEST_SOURCES})
   get_filename_component(name ${src} NAME_WE)
