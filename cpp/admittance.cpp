@@ -1,0 +1,82 @@
+#include "rgc/admittance.hpp"
+
+#include <cmath>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+
+#include "rgc/error.hpp"
+
+namespace rgc {
+
+bool is_symmetric_positive_definite(const Mat3& A) noexcept {
+  if (!A.allFinite()) return false;
+  const double scale = std::max(1.0, A.cwiseAbs().maxCoeff());
+  if ((A - A.transpose()).cwiseAbs().maxCoeff() > 1e-12 * scale) return false;
+  Eigen::LLT<Mat3> llt(A);
+  if (llt.info() != Eigen::Success) return false;
+  return llt.matrixL().toDenseMatrix().diagonal().minCoeff() > 0.0;
+}
+
+void AdmittanceParams::validate() const {
+  if (!M.allFinite()) throw ConfigError("admittance.M: not finite");
+  if (!B.allFinite()) throw ConfigError("admittance.B: not finite");
+  if (!is_symmetric_positive_definite(M)) throw ConfigError("admittance.M: not positive definite");
+  if (!is_symmetric_positive_definite(B)) throw ConfigError("admittance.B: not positive definite");
+}
+
+Admittance::Admittance(const AdmittanceParams& params) : params_(params) {
+  params_.validate();
+  const Mat3 L = Eigen::LLT<Mat3>(params_.M).matrixL();
+  const Mat3 Linv = L.inverse();
+  const Mat3 C = Linv * params_.B * Linv.transpose();
+  Eigen::SelfAdjointEigenSolver<Mat3> eig(0.5 * (C + C.transpose()));
+  const Mat3 Q = eig.eigenvectors();
+  lambda_ = eig.eigenvalues();
+  to_modal_v_ = Q.transpose() * L.transpose();
+  from_modal_ = Linv.transpose() * Q;
+  to_modal_u_ = Q.transpose() * Linv;
+  cached_ = coefficients(0.0);
+}
+
+AdmittanceStep Admittance::coefficients(double dt) const noexcept {
+  AdmittanceStep c;
+  c.dt = dt;
+  for (int i = 0; i < 3; ++i) {
+    const double l = lambda_[i];
+    const double x = l * dt;
+    c.phi[i] = std::exp(-x);
+    // (1 - e^-x) / l and (dt - (1 - e^-x) / l) / l without cancellation for small x.
+    const double one_minus_phi = -std::expm1(-x);
+    c.gain[i] = one_minus_phi / l;
+    c.disp_v[i] = c.gain[i];
+    if (x < 1e-3) {
+      // dt^2 (1/2 - x/6 + x^2/24 - x^3/120): the series of (x - 1 + e^-x) / x^2 times dt^2.
+      c.disp_u[i] = dt * dt * (0.5 - x / 6.0 + x * x / 24.0 - x * x * x / 120.0);
+    } else {
+      c.disp_u[i] = (dt - c.gain[i]) / l;
+    }
+  }
+  return c;
+}
+
+void Admittance::propagate(const AdmittanceStep& s, const Vec3& xd0, const Vec3& u, Vec3& xd1,
+                           Vec3& dx) const noexcept {
+  // Modal coordinates: y' = -lambda y + g, g = Q' L^-1 u (exact for g constant over the step).
+  const Vec3 y0 = to_modal_v_ * xd0;
+  const Vec3 g = to_modal_u_ * u;
+  const Vec3 y1 = s.phi.cwiseProduct(y0) + s.gain.cwiseProduct(g);
+  const Vec3 dy = s.disp_v.cwiseProduct(y0) + s.disp_u.cwiseProduct(g);
+  xd1 = from_modal_ * y1;
+  dx = from_modal_ * dy;
+}
+
+const Vec3& Admittance::step(double dt, const Vec3& u, Vec3& displacement) noexcept {
+  if (dt != cached_.dt) cached_ = coefficients(dt);
+  Vec3 xd1;
+  propagate(cached_, xd_, u, xd1, displacement);
+  xd_ = xd1;
+  return xd_;
+}
+
+}  // namespace rgc
