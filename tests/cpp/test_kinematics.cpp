@@ -204,9 +204,10 @@ TEST_P(BothModels, IkPositionRoundTrips) {
 
 TEST(Kinematics, AllocationCounterSeesAllocations) {
   rgc::test::AllocationCounter count;
-  auto* p = new std::vector<double>(16);
-  delete p;
-  EXPECT_GE(count.allocations(), 2u);  // the vector object and its buffer: the counter is live
+  std::vector<double> v(16, 1.0);
+  volatile double sink = v[3];  // keep the buffer observable so the allocation is not elided
+  (void)sink;
+  EXPECT_GE(count.allocations(), 1u);  // the counter is live: a zero below means something
 }
 
 TEST(Kinematics, HotCallsAllocateNothing) {
