@@ -1,0 +1,1 @@
+"""Simulation: the simulated arm, the simulated learner, trials and their files."""

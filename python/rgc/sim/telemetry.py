@@ -1,0 +1,224 @@
+"""Trial files written as the trial runs, readable after a crash.
+
+A trial folder holds
+- ``telemetry.arrows``: an Arrow IPC *stream* of record batches, one per flush, appended as the
+  trial runs. Vector columns are flattened as ``name_x``, ``name_y``, ``name_z``.
+- ``events.jsonl``: one JSON object per line (utterances, faults, phase changes), appended.
+- ``trial.json``: the trial's description and outcome, written last (its presence means the trial
+  finished; a study treats a folder without it as unfinished).
+
+A non-real-time writer thread flushes both files at least every ``flush_interval_s`` (default
+0.5 s), so a process killed with ``kill -9`` loses at most the last interval; :func:`read_trial`
+reads every complete batch and line up to the point where the files end.
+"""
+from __future__ import annotations
+
+import json
+import os
+import queue
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.ipc as ipc
+
+TELEMETRY_FILE = "telemetry.arrows"
+EVENTS_FILE = "events.jsonl"
+TRIAL_FILE = "trial.json"
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (np.bool_,)):
+        return bool(value)
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+
+
+class TrialWriter:
+    """Appends telemetry chunks and events to a trial folder from a background thread.
+
+    ``append(columns)`` and ``event(obj)`` only enqueue; the writer thread turns queued chunks into
+    one record batch and writes and flushes both files every ``flush_interval_s``, and on
+    ``close()``. Use as a context manager.
+    """
+
+    def __init__(self, folder: str | os.PathLike, flush_interval_s: float = 0.5) -> None:
+        if not flush_interval_s > 0:
+            raise ValueError(f"flush_interval_s must be > 0, got {flush_interval_s}")
+        self.folder = Path(folder)
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self.flush_interval_s = flush_interval_s
+        self._queue: queue.Queue = queue.Queue()
+        self._telemetry = open(self.folder / TELEMETRY_FILE, "wb")
+        self._events = open(self.folder / EVENTS_FILE, "w", encoding="utf-8")
+        self._writer: ipc.RecordBatchStreamWriter | None = None
+        self._schema: pa.Schema | None = None
+        self._error: BaseException | None = None
+        self._closed = False
+        self.rows_written = 0
+        self.flushes = 0
+        self._thread = threading.Thread(target=self._run, name="rgc-trial-writer", daemon=True)
+        self._thread.start()
+
+    # -- producer side ---------------------------------------------------------------------
+    def append(self, columns: Mapping[str, np.ndarray]) -> None:
+        """Queue a chunk of telemetry rows (equal-length 1-D arrays by column name)."""
+        self._check()
+        self._queue.put(("rows", {k: np.asarray(v).copy() for k, v in columns.items()}))
+
+    def event(self, obj: Mapping[str, Any]) -> None:
+        """Queue one event (a JSON-serialisable mapping with a ``type``)."""
+        self._check()
+        self._queue.put(("event", dict(obj)))
+
+    def close(self) -> None:
+        """Flush everything queued and close both files."""
+        if self._closed:
+            return
+        self._closed = True
+        self._queue.put(("close", None))
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+
+    def __enter__(self) -> "TrialWriter":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _check(self) -> None:
+        if self._error is not None:
+            raise self._error
+        if self._closed:
+            raise RuntimeError(f"TrialWriter for {self.folder} is closed")
+
+    # -- writer thread ---------------------------------------------------------------------
+    def _run(self) -> None:
+        pending_rows: list[dict[str, np.ndarray]] = []
+        pending_events: list[dict] = []
+        next_flush = time.monotonic() + self.flush_interval_s
+        try:
+            while True:
+                timeout = max(0.0, next_flush - time.monotonic())
+                try:
+                    kind, item = self._queue.get(timeout=timeout)
+                except queue.Empty:
+                    kind, item = "tick", None
+                if kind == "rows":
+                    pending_rows.append(item)
+                elif kind == "event":
+                    pending_events.append(item)
+                if kind in ("tick", "close") or time.monotonic() >= next_flush:
+                    self._flush(pending_rows, pending_events)
+                    pending_rows, pending_events = [], []
+                    next_flush = time.monotonic() + self.flush_interval_s
+                if kind == "close":
+                    break
+        except BaseException as exc:  # surfaced to the producer on its next call / close()
+            self._error = exc
+        finally:
+            if self._writer is not None:
+                self._writer.close()
+            self._telemetry.close()
+            self._events.close()
+
+    def _flush(self, rows: list[dict[str, np.ndarray]], events: list[dict]) -> None:
+        if rows:
+            merged = {k: np.concatenate([r[k] for r in rows]) for k in rows[0]}
+            batch = pa.RecordBatch.from_pydict(merged)
+            if self._writer is None:
+                self._schema = batch.schema
+                self._writer = ipc.new_stream(self._telemetry, self._schema)
+            elif batch.schema != self._schema:
+                raise ValueError(f"{self.folder / TELEMETRY_FILE}: telemetry columns changed mid-trial")
+            self._writer.write_batch(batch)
+            self.rows_written += batch.num_rows
+        if events:
+            for e in events:
+                self._events.write(json.dumps(e, default=_jsonable) + "\n")
+        if rows or events:
+            self._telemetry.flush()
+            self._events.flush()
+            self.flushes += 1
+
+
+@dataclass
+class TrialFiles:
+    """What :func:`read_trial` found in a trial folder."""
+
+    telemetry: "Any"  # pandas.DataFrame
+    events: list[dict] = field(default_factory=list)
+    info: dict | None = None  # trial.json, None if the trial did not finish
+    truncated: bool = False  # the telemetry stream ended inside a batch (a crash)
+
+
+def read_telemetry(path: str | os.PathLike) -> tuple["Any", bool]:
+    """All complete record batches of a telemetry stream as a DataFrame, and whether it was cut."""
+    import pandas as pd
+
+    batches: list[pa.RecordBatch] = []
+    truncated = False
+    with open(path, "rb") as f:
+        data = f.read()
+    if not data:
+        return pd.DataFrame(), False
+    try:
+        reader = ipc.open_stream(pa.BufferReader(data))
+    except pa.ArrowInvalid:
+        return pd.DataFrame(), True
+    while True:
+        try:
+            batches.append(reader.read_next_batch())
+        except StopIteration:
+            break
+        except (pa.ArrowInvalid, OSError):
+            truncated = True
+            break
+    if not batches:
+        return reader.schema.empty_table().to_pandas(), truncated
+    return pa.Table.from_batches(batches).to_pandas(), truncated
+
+
+def read_events(path: str | os.PathLike) -> list[dict]:
+    """Every complete line of an events file (a torn last line after a crash is dropped)."""
+    events = []
+    p = Path(path)
+    if not p.exists():
+        return events
+    with open(p, encoding="utf-8") as f:
+        for lineno, line in enumerate(f, 1):
+            if not line.endswith("\n"):
+                break  # torn write at the end of a crashed trial
+            try:
+                events.append(json.loads(line))
+            except json.JSONDecodeError as exc:
+                raise ValueError(f"{p}:{lineno}: not a JSON object ({exc.msg})") from None
+    return events
+
+
+def read_trial(folder: str | os.PathLike) -> TrialFiles:
+    """Read a trial folder written by :class:`TrialWriter`, complete or cut short by a crash."""
+    folder = Path(folder)
+    if not (folder / TELEMETRY_FILE).exists():
+        raise FileNotFoundError(f"{folder}: no {TELEMETRY_FILE} (not a trial folder)")
+    telemetry, truncated = read_telemetry(folder / TELEMETRY_FILE)
+    info = None
+    if (folder / TRIAL_FILE).exists():
+        info = json.loads((folder / TRIAL_FILE).read_text(encoding="utf-8"))
+    return TrialFiles(telemetry=telemetry, events=read_events(folder / EVENTS_FILE), info=info, truncated=truncated)
+
+
+def write_trial_info(folder: str | os.PathLike, info: Mapping[str, Any]) -> None:
+    """Write trial.json atomically (rename), last: its presence marks a finished trial."""
+    folder = Path(folder)
+    tmp = folder / (TRIAL_FILE + ".tmp")
+    tmp.write_text(json.dumps(dict(info), indent=2, default=_jsonable) + "\n", encoding="utf-8")
+    os.replace(tmp, folder / TRIAL_FILE)
