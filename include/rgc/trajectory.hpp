@@ -22,6 +22,9 @@ struct CycleOptions {
   double min_cycle_duration_s = 1.0;
   /// A minimum counts as "neutral" when it is within this fraction of the largest excursion.
   double neutral_fraction = 0.2;
+  /// A cycle counts only if its farthest point from the start reaches this fraction of the
+  /// recording's largest excursion (drops partial repetitions and rest jitter).
+  double min_extension_fraction = 0.5;
 };
 
 /// Options of `ReferenceTrajectory::project`.
@@ -86,6 +89,18 @@ class ReferenceTrajectory {
   Eigen::MatrixX3d coeffs_;
   std::vector<double> cumulative_length_;  // arc length at each knot (for length(), progress)
   ProjectionOptions projection_;
+  // Coarse scan of the jump test: gamma at `global_samples` uniform s, and a bound [m] on how far
+  // the curve between two neighbouring scan samples can be from the nearer of them.
+  std::vector<double> scan_s_;
+  Eigen::MatrixX3d scan_points_;
+  double scan_gap_m_ = 0.0;
+
+  void build_scan();
+  int segment_of(double s) const noexcept;
+  void eval_segment(int k, double s, Vec3& p, Vec3& v, Vec3& a) const noexcept;
+  double local_newton(const Vec3& x, double s0, double lo, double hi, bool& edge) const noexcept;
+  double minimize_on(const Vec3& x, double lo, double hi) const noexcept;
+  double global_search(const Vec3& x) const noexcept;
 };
 
 /// Where the exercise is: the pass (out along gamma, back along it reversed), the repetition

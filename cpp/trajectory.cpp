@@ -1,0 +1,597 @@
+// The reference curve gamma(s) (Sec. 4.5, App. A.1, Eq. 47), its nearest-point projection
+// (Eqs. 48-49) and the out-and-back pass tracker. docs/trajectory.md maps equations to functions.
+#include "rgc/trajectory.hpp"
+
+#include <algorithm>
+#include <array>
+#include <cerrno>
+#include <cmath>
+#include <cstdlib>
+#include <fstream>
+#include <limits>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "rgc/error.hpp"
+
+namespace rgc {
+namespace {
+
+constexpr double kCsvDefaultRateHz = 100.0;  // the shared reference path is sampled at 100 Hz
+
+// Clamped cubic spline of one coordinate: second derivatives m at the knots from the tridiagonal
+// system with y'(s_0) = y'(s_n) = 0 (rest-to-rest), solved by the Thomas algorithm.
+std::vector<double> clamped_second_derivatives(const std::vector<double>& h, const Eigen::VectorXd& y) {
+  const int n = static_cast<int>(h.size());  // segments; n + 1 knots
+  std::vector<double> sub(n + 1, 0.0), diag(n + 1, 0.0), sup(n + 1, 0.0), rhs(n + 1, 0.0);
+  diag[0] = 2.0 * h[0];
+  sup[0] = h[0];
+  rhs[0] = 6.0 * ((y[1] - y[0]) / h[0] - 0.0);
+  for (int i = 1; i < n; ++i) {
+    sub[i] = h[i - 1];
+    diag[i] = 2.0 * (h[i - 1] + h[i]);
+    sup[i] = h[i];
+    rhs[i] = 6.0 * ((y[i + 1] - y[i]) / h[i] - (y[i] - y[i - 1]) / h[i - 1]);
+  }
+  sub[n] = h[n - 1];
+  diag[n] = 2.0 * h[n - 1];
+  rhs[n] = 6.0 * (0.0 - (y[n] - y[n - 1]) / h[n - 1]);
+  for (int i = 1; i <= n; ++i) {  // forward elimination (strictly diagonally dominant: stable)
+    const double w = sub[i] / diag[i - 1];
+    diag[i] -= w * sup[i - 1];
+    rhs[i] -= w * rhs[i - 1];
+  }
+  std::vector<double> m(n + 1, 0.0);
+  m[n] = rhs[n] / diag[n];
+  for (int i = n - 1; i >= 0; --i) m[i] = (rhs[i] - sup[i] * m[i + 1]) / diag[i];
+  return m;
+}
+
+// Linear interpolation of the rows of x (sampled at increasing t) at time tq.
+Vec3 interpolate_row(const std::vector<double>& t, const Eigen::MatrixX3d& x, double tq) {
+  auto it = std::upper_bound(t.begin(), t.end(), tq);
+  long i = std::distance(t.begin(), it) - 1;
+  i = std::clamp<long>(i, 0, static_cast<long>(t.size()) - 2);
+  const double a = (tq - t[i]) / (t[i + 1] - t[i]);
+  const double w = std::clamp(a, 0.0, 1.0);
+  return ((1.0 - w) * x.row(i) + w * x.row(i + 1)).transpose();
+}
+
+std::string trim(const std::string& s) {
+  const auto b = s.find_first_not_of(" \t\r\n");
+  if (b == std::string::npos) return "";
+  const auto e = s.find_last_not_of(" \t\r\n");
+  return s.substr(b, e - b + 1);
+}
+
+std::vector<std::string> split_csv_line(const std::string& line) {
+  std::vector<std::string> out;
+  std::string cell;
+  std::istringstream ss(line);
+  while (std::getline(ss, cell, ',')) out.push_back(trim(cell));
+  if (!line.empty() && line.back() == ',') out.emplace_back();
+  return out;
+}
+
+std::string fmt_num(double v) {
+  std::ostringstream os;
+  os.precision(12);
+  os << v;
+  return os.str();
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------
+// Construction
+
+ReferenceTrajectory ReferenceTrajectory::from_points(const std::vector<double>& s, const Eigen::MatrixX3d& points) {
+  const long K = static_cast<long>(s.size());
+  if (points.rows() != K) {
+    throw InvalidArgument("from_points: s has " + std::to_string(K) + " entries but points has " +
+                          std::to_string(points.rows()) + " rows");
+  }
+  if (K < 2) throw InvalidArgument("from_points: need at least 2 points, got " + std::to_string(K));
+  for (long i = 0; i < K; ++i) {
+    if (!std::isfinite(s[i])) throw InvalidArgument("from_points: s[" + std::to_string(i) + "] is not finite");
+    if (!points.row(i).allFinite()) {
+      throw InvalidArgument("from_points: points row " + std::to_string(i) + " is not finite");
+    }
+    if (i > 0 && !(s[i] > s[i - 1])) {
+      throw InvalidArgument("from_points: s must be strictly increasing, but s[" + std::to_string(i) +
+                            "] = " + std::to_string(s[i]) + " <= s[" + std::to_string(i - 1) +
+                            "] = " + std::to_string(s[i - 1]));
+    }
+  }
+  ReferenceTrajectory traj;
+  traj.knots_.resize(K);
+  for (long i = 0; i < K; ++i) traj.knots_[i] = s[i] - s[0];  // s[0] = 0
+  const long n = K - 1;
+  std::vector<double> h(n);
+  for (long k = 0; k < n; ++k) h[k] = traj.knots_[k + 1] - traj.knots_[k];
+  traj.coeffs_.setZero(4 * n, 3);
+  for (int axis = 0; axis < 3; ++axis) {
+    const Eigen::VectorXd y = points.col(axis);
+    const std::vector<double> m = clamped_second_derivatives(h, y);
+    for (long k = 0; k < n; ++k) {
+      traj.coeffs_(4 * k + 0, axis) = y[k];
+      traj.coeffs_(4 * k + 1, axis) = (y[k + 1] - y[k]) / h[k] - h[k] * (2.0 * m[k] + m[k + 1]) / 6.0;
+      traj.coeffs_(4 * k + 2, axis) = 0.5 * m[k];
+      traj.coeffs_(4 * k + 3, axis) = (m[k + 1] - m[k]) / (6.0 * h[k]);
+    }
+  }
+  // Arc length: 5-point Gauss-Legendre on two halves of every segment (|gamma'| is smooth).
+  static constexpr std::array<double, 5> gx = {-0.9061798459386640, -0.5384693101056831, 0.0,
+                                               0.5384693101056831, 0.9061798459386640};
+  static constexpr std::array<double, 5> gw = {0.2369268850561891, 0.4786286704993665, 0.5688888888888889,
+                                               0.4786286704993665, 0.2369268850561891};
+  traj.cumulative_length_.assign(K, 0.0);
+  for (long k = 0; k < n; ++k) {
+    double seg = 0.0;
+    for (int half = 0; half < 2; ++half) {
+      const double a = 0.5 * h[k] * half, b = 0.5 * h[k] * (half + 1);
+      for (int q = 0; q < 5; ++q) {
+        const double u = 0.5 * (a + b) + 0.5 * (b - a) * gx[q];
+        Vec3 p, v, acc;
+        traj.eval_segment(static_cast<int>(k), traj.knots_[k] + u, p, v, acc);
+        seg += 0.5 * (b - a) * gw[q] * v.norm();
+      }
+    }
+    traj.cumulative_length_[k + 1] = traj.cumulative_length_[k] + seg;
+  }
+  traj.build_scan();
+  return traj;
+}
+
+ReferenceTrajectory ReferenceTrajectory::from_cycles(const std::vector<double>& t, const Eigen::MatrixX3d& x,
+                                                     const CycleOptions& options) {
+  if (options.samples_per_cycle < 4) {
+    throw ConfigError("CycleOptions.samples_per_cycle must be >= 4, got " + std::to_string(options.samples_per_cycle));
+  }
+  if (!(options.min_cycle_duration_s >= 0.0) || !std::isfinite(options.min_cycle_duration_s)) {
+    throw ConfigError("CycleOptions.min_cycle_duration_s must be finite and >= 0");
+  }
+  if (!(options.neutral_fraction > 0.0 && options.neutral_fraction < 1.0)) {
+    throw ConfigError("CycleOptions.neutral_fraction must be in (0, 1), got " + std::to_string(options.neutral_fraction));
+  }
+  if (!(options.min_extension_fraction > options.neutral_fraction && options.min_extension_fraction <= 1.0)) {
+    throw ConfigError("CycleOptions.min_extension_fraction must be in (neutral_fraction, 1], got " +
+                      std::to_string(options.min_extension_fraction));
+  }
+  const long n = static_cast<long>(t.size());
+  if (x.rows() != n) {
+    throw InvalidArgument("from_cycles: t has " + std::to_string(n) + " entries but x has " +
+                          std::to_string(x.rows()) + " rows");
+  }
+  if (n < 4) throw InvalidArgument("from_cycles: need at least 4 samples, got " + std::to_string(n));
+  for (long i = 0; i < n; ++i) {
+    if (!std::isfinite(t[i])) throw InvalidArgument("from_cycles: t[" + std::to_string(i) + "] is not finite");
+    if (!x.row(i).allFinite()) throw InvalidArgument("from_cycles: x row " + std::to_string(i) + " is not finite");
+    if (i > 0 && !(t[i] > t[i - 1])) {
+      throw InvalidArgument("from_cycles: t must be strictly increasing, but t[" + std::to_string(i) +
+                            "] <= t[" + std::to_string(i - 1) + "]");
+    }
+  }
+  // (1) Segment: the neutral pose is the recording's first sample; cycle boundaries are the
+  // closest approaches to it inside each run of samples within neutral_fraction of the largest
+  // excursion.
+  std::vector<double> d(n);
+  for (long i = 0; i < n; ++i) d[i] = (x.row(i) - x.row(0)).norm();
+  const double D = *std::max_element(d.begin(), d.end());
+  if (!(D > 0.0)) throw InvalidArgument("from_cycles: the recording never leaves its first pose");
+  const double thr = options.neutral_fraction * D;
+  std::vector<long> bounds;
+  for (long i = 0; i < n;) {
+    if (d[i] >= thr) {
+      ++i;
+      continue;
+    }
+    long best = i;
+    while (i < n && d[i] < thr) {
+      if (d[i] < d[best]) best = i;
+      ++i;
+    }
+    if (!bounds.empty() && t[best] - t[bounds.back()] < options.min_cycle_duration_s) {
+      if (d[best] < d[bounds.back()] && bounds.size() > 1) bounds.back() = best;
+      continue;
+    }
+    bounds.push_back(best);
+  }
+  struct Cycle {
+    long a, b;
+  };
+  std::vector<Cycle> cycles;
+  for (size_t k = 0; k + 1 < bounds.size(); ++k) {
+    const long a = bounds[k], b = bounds[k + 1];
+    const double reach = *std::max_element(d.begin() + a, d.begin() + b + 1);
+    if (reach >= options.min_extension_fraction * D && t[b] - t[a] >= options.min_cycle_duration_s) {
+      cycles.push_back({a, b});
+    }
+  }
+  if (cycles.empty()) {
+    throw InvalidArgument("from_cycles: found no complete cycle (neutral -> extension -> neutral) in " +
+                          std::to_string(n) + " samples; check CycleOptions");
+  }
+  // (2) resample every cycle to N uniform samples, (3) average them pointwise.
+  const int N = options.samples_per_cycle;
+  Eigen::MatrixX3d mean = Eigen::MatrixX3d::Zero(N, 3);
+  double mean_duration = 0.0;
+  for (const Cycle& c : cycles) {
+    const double ta = t[c.a], tb = t[c.b];
+    for (int k = 0; k < N; ++k) {
+      const double tq = ta + (tb - ta) * k / (N - 1);
+      mean.row(k) += interpolate_row(t, x, tq).transpose();
+    }
+    mean_duration += tb - ta;
+  }
+  mean /= static_cast<double>(cycles.size());
+  mean_duration /= static_cast<double>(cycles.size());
+  // (4) split at full extension (farthest from the mean cycle's start), reverse the backward half
+  // and average it with the forward half, both resampled to N/2 samples of the same phase.
+  long split = 0;
+  double far = -1.0;
+  for (int k = 0; k < N; ++k) {
+    const double dk = (mean.row(k) - mean.row(0)).norm();
+    if (dk > far) {
+      far = dk;
+      split = k;
+    }
+  }
+  if (split == 0 || split == N - 1) {
+    throw InvalidArgument("from_cycles: the averaged cycle has its full extension at an end; not out-and-back");
+  }
+  std::vector<double> phase(N);
+  for (int k = 0; k < N; ++k) phase[k] = static_cast<double>(k);
+  const int M = N / 2;
+  const double S = 0.5 * mean_duration;  // the symmetric forward pass lasts half a cycle
+  std::vector<double> s(M);
+  Eigen::MatrixX3d sym(M, 3);
+  for (int j = 0; j < M; ++j) {
+    const double w = static_cast<double>(j) / (M - 1);
+    const Vec3 fwd = interpolate_row(phase, mean, w * static_cast<double>(split));
+    const Vec3 bwd = interpolate_row(phase, mean, static_cast<double>(N - 1) - w * static_cast<double>(N - 1 - split));
+    sym.row(j) = (0.5 * (fwd + bwd)).transpose();
+    s[j] = w * S;
+  }
+  return from_points(s, sym);
+}
+
+ReferenceTrajectory ReferenceTrajectory::from_csv(const std::string& path, const std::optional<Vec3>& start) {
+  std::ifstream in(path);
+  if (!in) throw Error("reference CSV '" + path + "': cannot open file");
+  std::string line;
+  if (!std::getline(in, line)) throw InvalidArgument("reference CSV '" + path + "': empty file (no header)");
+  const std::vector<std::string> header = split_csv_line(line);
+  auto find_col = [&](const std::string& name) -> int {
+    for (size_t i = 0; i < header.size(); ++i) {
+      if (header[i] == name) return static_cast<int>(i);
+    }
+    return -1;
+  };
+  std::array<int, 3> pcol = {find_col("p_x"), find_col("p_y"), find_col("p_z")};
+  static constexpr std::array<const char*, 3> pname = {"p_x", "p_y", "p_z"};
+  for (int a = 0; a < 3; ++a) {
+    if (pcol[a] < 0) {
+      throw InvalidArgument("reference CSV '" + path + "': missing column '" + pname[a] + "' (header: " + trim(line) +
+                            ")");
+    }
+  }
+  const int tcol = find_col("t");
+  std::vector<double> t;
+  std::vector<Vec3> p;
+  long row = 0;  // data row, 1-based; the file line is row + 1
+  while (std::getline(in, line)) {
+    if (trim(line).empty()) continue;
+    ++row;
+    const std::vector<std::string> cells = split_csv_line(line);
+    const std::string where = "reference CSV '" + path + "', row " + std::to_string(row) + " (line " +
+                              std::to_string(row + 1) + ")";
+    if (cells.size() != header.size()) {
+      throw InvalidArgument(where + ": expected " + std::to_string(header.size()) + " fields, got " +
+                            std::to_string(cells.size()));
+    }
+    auto number = [&](int col) {
+      const std::string& c = cells[col];
+      const std::string colname = header[col].empty() ? "#" + std::to_string(col) : header[col];
+      char* end = nullptr;
+      errno = 0;
+      const double v = std::strtod(c.c_str(), &end);
+      if (c.empty() || end != c.c_str() + c.size()) {
+        throw InvalidArgument(where + ", column '" + colname + "': not a number ('" + c + "')");
+      }
+      if (!std::isfinite(v)) throw InvalidArgument(where + ", column '" + colname + "': not finite ('" + c + "')");
+      return v;
+    };
+    p.emplace_back(number(pcol[0]), number(pcol[1]), number(pcol[2]));
+    if (tcol >= 0) {
+      const double tv = number(tcol);
+      if (!t.empty() && !(tv > t.back())) {
+        throw InvalidArgument(where + ", column 't': time " + fmt_num(tv) + " is not after the previous " +
+                              fmt_num(t.back()) + " (t must be strictly increasing)");
+      }
+      t.push_back(tv);
+    } else {
+      t.push_back(static_cast<double>(row - 1) / kCsvDefaultRateHz);
+    }
+  }
+  if (p.size() < 2) {
+    throw InvalidArgument("reference CSV '" + path + "': need at least 2 data rows, got " + std::to_string(p.size()));
+  }
+  Eigen::MatrixX3d pts(static_cast<long>(p.size()), 3);
+  const Vec3 shift = start ? Vec3(*start - p.front()) : Vec3::Zero();
+  for (size_t i = 0; i < p.size(); ++i) pts.row(static_cast<long>(i)) = (p[i] + shift).transpose();
+  return from_points(t, pts);
+}
+
+void ReferenceTrajectory::build_scan() {
+  const int n = std::max(2, projection_.global_samples);
+  const double S = duration();
+  scan_s_.resize(n);
+  scan_points_.resize(n, 3);
+  for (int j = 0; j < n; ++j) {
+    scan_s_[j] = S * j / (n - 1);
+    Vec3 p, v;
+    evaluate(scan_s_[j], p, v);
+    scan_points_.row(j) = p.transpose();
+  }
+  // Max speed [m/s] from 16 samples per segment (+10 % margin): any gamma(s) lies within
+  // max_speed * ds / 2 of the nearer of its two neighbouring scan samples.
+  double vmax = 0.0;
+  const int K = static_cast<int>(knots_.size());
+  for (int k = 0; k + 1 < K; ++k) {
+    for (int q = 0; q <= 16; ++q) {
+      Vec3 p, v, a;
+      eval_segment(k, knots_[k] + (knots_[k + 1] - knots_[k]) * q / 16.0, p, v, a);
+      vmax = std::max(vmax, v.norm());
+    }
+  }
+  scan_gap_m_ = 1.1 * vmax * 0.5 * S / (n - 1);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Evaluation
+
+double ReferenceTrajectory::duration() const noexcept { return knots_.back(); }
+double ReferenceTrajectory::length() const noexcept { return cumulative_length_.back(); }
+const std::vector<double>& ReferenceTrajectory::knots() const noexcept { return knots_; }
+const Eigen::MatrixX3d& ReferenceTrajectory::coefficients() const noexcept { return coeffs_; }
+const ProjectionOptions& ReferenceTrajectory::projection_options() const noexcept { return projection_; }
+
+void ReferenceTrajectory::set_projection_options(const ProjectionOptions& options) {
+  if (!(options.local_window_s > 0.0) || !std::isfinite(options.local_window_s)) {
+    throw ConfigError("ProjectionOptions.local_window_s must be finite and > 0, got " +
+                      std::to_string(options.local_window_s));
+  }
+  if (!(options.jump_tolerance_m >= 0.0) || !std::isfinite(options.jump_tolerance_m)) {
+    throw ConfigError("ProjectionOptions.jump_tolerance_m must be finite and >= 0, got " +
+                      std::to_string(options.jump_tolerance_m));
+  }
+  if (options.global_samples < 2) {
+    throw ConfigError("ProjectionOptions.global_samples must be >= 2, got " + std::to_string(options.global_samples));
+  }
+  projection_ = options;
+  build_scan();
+}
+
+int ReferenceTrajectory::segment_of(double s) const noexcept {
+  const int last = static_cast<int>(knots_.size()) - 2;
+  if (s >= knots_[last]) return last;
+  const auto it = std::upper_bound(knots_.begin(), knots_.end(), s);
+  const int k = static_cast<int>(std::distance(knots_.begin(), it)) - 1;
+  return std::clamp(k, 0, last);
+}
+
+void ReferenceTrajectory::eval_segment(int k, double s, Vec3& p, Vec3& v, Vec3& a) const noexcept {
+  // Eq. (47): gamma(s) = c0 + c1 u + c2 u^2 + c3 u^3, gamma'(s) and gamma''(s) analytic.
+  const double u = s - knots_[k];
+  const Vec3 c0 = coeffs_.row(4 * k).transpose();
+  const Vec3 c1 = coeffs_.row(4 * k + 1).transpose();
+  const Vec3 c2 = coeffs_.row(4 * k + 2).transpose();
+  const Vec3 c3 = coeffs_.row(4 * k + 3).transpose();
+  p = c0 + u * (c1 + u * (c2 + u * c3));
+  v = c1 + u * (2.0 * c2 + 3.0 * u * c3);
+  a = 2.0 * c2 + 6.0 * u * c3;
+}
+
+void ReferenceTrajectory::evaluate(double s, Vec3& position, Vec3& velocity) const noexcept {
+  const double sc = std::isfinite(s) ? std::clamp(s, 0.0, duration()) : 0.0;
+  Vec3 a;
+  eval_segment(segment_of(sc), sc, position, velocity, a);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Projection, Eqs. (48)-(49). f(s) = |x - gamma(s)|^2, g(s) = f'(s)/2 = (gamma - x) . gamma',
+// g'(s) = |gamma'|^2 + (gamma - x) . gamma''.
+
+// Safeguarded Newton descent on f from s0 inside [lo, hi]. `edge` is set when the answer is not a
+// minimum of f on [0, S] as far as this search can tell: stuck at a window bound with f still
+// falling outward, or converged to a maximum.
+double ReferenceTrajectory::local_newton(const Vec3& x, double s0, double lo, double hi, bool& edge) const noexcept {
+  auto eval = [&](double s, double& f, double& g, double& gd) {
+    Vec3 p, v, a;
+    eval_segment(segment_of(s), s, p, v, a);
+    const Vec3 r = p - x;
+    f = r.squaredNorm();
+    g = r.dot(v);
+    gd = v.squaredNorm() + r.dot(a);
+  };
+  double s = std::clamp(s0, lo, hi);
+  double f, g, gd;
+  eval(s, f, g, gd);
+  const double span = hi - lo;
+  for (int it = 0; it < 100; ++it) {
+    double step = gd > 0.0 ? -g / gd : (g > 0.0 ? -0.05 : 0.05) * span;
+    if (g == 0.0 && gd > 0.0) break;
+    double s_new = std::clamp(s + step, lo, hi);
+    if (s_new == s) break;
+    double f_new, g_new, gd_new;
+    eval(s_new, f_new, g_new, gd_new);
+    int backtrack = 0;
+    while (f_new > f * (1.0 + 1e-14) + 1e-300 && backtrack < 60) {
+      step *= 0.5;
+      s_new = std::clamp(s + step, lo, hi);
+      eval(s_new, f_new, g_new, gd_new);
+      ++backtrack;
+    }
+    if (f_new > f * (1.0 + 1e-14) + 1e-300) break;
+    const double moved = std::abs(s_new - s);
+    s = s_new;
+    f = f_new;
+    g = g_new;
+    gd = gd_new;
+    if (moved <= 1e-15 * (1.0 + std::abs(s))) break;
+  }
+  const double S = duration();
+  const bool at_lo = s <= lo && lo > 0.0 && g > 0.0;
+  const bool at_hi = s >= hi && hi < S && g < 0.0;
+  const bool interior_max = s > lo && s < hi && gd < 0.0;
+  edge = at_lo || at_hi || interior_max;
+  return s;
+}
+
+// Global minimum of f on [lo, hi]: g sampled on 16 sub-intervals, every falling-to-rising sign
+// change polished by Newton from its bracket, compared with the two ends.
+double ReferenceTrajectory::minimize_on(const Vec3& x, double lo, double hi) const noexcept {
+  auto fg = [&](double s, double& f, double& g) {
+    Vec3 p, v, a;
+    eval_segment(segment_of(s), s, p, v, a);
+    const Vec3 r = p - x;
+    f = r.squaredNorm();
+    g = r.dot(v);
+  };
+  constexpr int kSub = 16;
+  double best_s = lo, best_f, g_prev;
+  fg(lo, best_f, g_prev);
+  double s_prev = lo;
+  for (int q = 1; q <= kSub; ++q) {
+    const double sq = lo + (hi - lo) * q / kSub;
+    double f, g;
+    fg(sq, f, g);
+    if (f < best_f) {
+      best_f = f;
+      best_s = sq;
+    }
+    if (g_prev < 0.0 && g >= 0.0) {
+      bool edge = false;
+      const double sr = local_newton(x, 0.5 * (s_prev + sq), s_prev, sq, edge);
+      double fr, gr;
+      fg(sr, fr, gr);
+      if (fr < best_f) {
+        best_f = fr;
+        best_s = sr;
+      }
+    }
+    s_prev = sq;
+    g_prev = g;
+  }
+  return best_s;
+}
+
+double ReferenceTrajectory::global_search(const Vec3& x) const noexcept {
+  const int n = static_cast<int>(scan_s_.size());
+  double best = std::numeric_limits<double>::infinity();
+  for (int j = 0; j < n; ++j) best = std::min(best, (scan_points_.row(j).transpose() - x).squaredNorm());
+  // Every scan sample that could neighbour the true minimizer (within scan_gap of the best): the
+  // minimum over its two adjacent scan intervals.
+  const double limit = std::sqrt(best) + scan_gap_m_;
+  const double limit2 = limit * limit;
+  double best_s = 0.0, best_f = std::numeric_limits<double>::infinity();
+  for (int j = 0; j < n; ++j) {
+    if ((scan_points_.row(j).transpose() - x).squaredNorm() > limit2) continue;
+    const double lo = scan_s_[std::max(0, j - 1)], hi = scan_s_[std::min(n - 1, j + 1)];
+    const double s = minimize_on(x, lo, hi);
+    Vec3 p, v;
+    evaluate(s, p, v);
+    const double f = (p - x).squaredNorm();
+    if (f < best_f) {
+      best_f = f;
+      best_s = s;
+    }
+  }
+  return best_s;
+}
+
+Projection ReferenceTrajectory::project(const Vec3& x, ProjectionState& state) const noexcept {
+  Projection out;
+  if (!x.allFinite()) {  // keep the last answer; the controller's finite checks handle x
+    out.s = state.initialized ? state.s_prev : 0.0;
+    evaluate(out.s, out.x_ref, out.xd_ref);
+    return out;
+  }
+  const double S = duration();
+  bool need_global = !state.initialized;
+  double s = 0.0;
+  if (!need_global) {
+    const double w = projection_.local_window_s;
+    const double lo = std::max(0.0, state.s_prev - w), hi = std::min(S, state.s_prev + w);
+    bool edge = false;
+    s = local_newton(x, state.s_prev, lo, hi, edge);
+    if (edge) {
+      need_global = true;
+    } else {
+      // Jump test: reject the local answer if it is more than jump_tolerance_m farther from x
+      // than the best coarse scan sample. With d_local <= tolerance it passes without scanning.
+      Vec3 p, v;
+      evaluate(s, p, v);
+      const double d_local = (p - x).norm();
+      if (d_local > projection_.jump_tolerance_m) {
+        double best = std::numeric_limits<double>::infinity();
+        for (long j = 0; j < scan_points_.rows(); ++j) {
+          best = std::min(best, (scan_points_.row(j).transpose() - x).squaredNorm());
+        }
+        if (d_local > std::sqrt(best) + projection_.jump_tolerance_m) need_global = true;
+      }
+    }
+  }
+  if (need_global) {
+    s = global_search(x);
+    out.global = true;
+  }
+  out.s = s;
+  evaluate(s, out.x_ref, out.xd_ref);  // Eq. (49)
+  state.s_prev = s;
+  state.initialized = true;
+  return out;
+}
+
+// ---------------------------------------------------------------------------------------------
+// PassTracker
+
+PassTracker::PassTracker(double duration_s, PassOptions options) : duration_(duration_s), options_(options) {
+  if (!(duration_s > 0.0) || !std::isfinite(duration_s)) {
+    throw ConfigError("PassTracker: duration_s must be finite and > 0, got " + std::to_string(duration_s));
+  }
+  if (options.repetitions < 1) {
+    throw ConfigError("PassOptions.repetitions must be >= 1, got " + std::to_string(options.repetitions));
+  }
+  if (!(options.end_tolerance_s >= 0.0) || !(options.end_tolerance_s < 0.5 * duration_s)) {
+    throw ConfigError("PassOptions.end_tolerance_s must be in [0, duration/2), got " +
+                      std::to_string(options.end_tolerance_s));
+  }
+}
+
+void PassTracker::reset() noexcept { progress_ = ExerciseProgress{}; }
+
+const ExerciseProgress& PassTracker::update(double s_star) noexcept {
+  if (progress_.completed || !std::isfinite(s_star)) return progress_;
+  const double s = std::clamp(s_star, 0.0, duration_);
+  if (progress_.outward && s >= duration_ - options_.end_tolerance_s) {
+    progress_.outward = false;  // reached full extension: turn back along gamma reversed
+  } else if (!progress_.outward && s <= options_.end_tolerance_s) {
+    ++progress_.repetition;  // back at the start: one out-and-back repetition done
+    progress_.outward = true;
+    if (progress_.repetition >= options_.repetitions) progress_.completed = true;
+  }
+  if (progress_.completed) {
+    progress_.progress = 1.0;
+    return progress_;
+  }
+  const double within = progress_.outward ? 0.5 * s / duration_ : 0.5 + 0.5 * (1.0 - s / duration_);
+  // A high-water mark: moving back along the path does not undo progress already made.
+  const double now = std::clamp((progress_.repetition + within) / options_.repetitions, 0.0, 1.0);
+  progress_.progress = std::max(progress_.progress, now);
+  return progress_;
+}
+
+}  // namespace rgc

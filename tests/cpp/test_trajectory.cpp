@@ -1,0 +1,193 @@
+// ReferenceTrajectory and PassTracker: spline identities, the real reference path, CSV errors,
+// projection optimality/orthogonality (Eq. 43) and allocation-freeness of the hot calls.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+#include <random>
+#include <string>
+
+#include "rgc/error.hpp"
+#include "rgc/trajectory.hpp"
+#include "support/alloc_counter.hpp"
+
+using rgc::ReferenceTrajectory;
+using rgc::Vec3;
+
+namespace {
+
+const std::string kCsv = std::string(RGC_SHARED_DIR) + "/data/reference_path.csv";
+
+ReferenceTrajectory real_path() { return ReferenceTrajectory::from_csv(kCsv); }
+
+// Brute-force distance from x to the curve: dense samples (the oracle for optimality).
+double dense_distance(const ReferenceTrajectory& tr, const Vec3& x, int n = 200000) {
+  double best = 1e300;
+  for (int i = 0; i <= n; ++i) {
+    Vec3 p, v;
+    tr.evaluate(tr.duration() * i / n, p, v);
+    best = std::min(best, (p - x).norm());
+  }
+  return best;
+}
+
+std::string write_file(const std::string& name, const std::string& text) {
+  const std::string path = testing::TempDir() + name;
+  std::ofstream(path) << text;
+  return path;
+}
+
+void expect_error(const std::string& text, const std::string& fragment) {
+  const std::string path = write_file("bad_path.csv", text);
+  try {
+    ReferenceTrajectory::from_csv(path);
+    FAIL() << "expected an error containing: " << fragment;
+  } catch (const rgc::InvalidArgument& e) {
+    EXPECT_NE(std::string(e.what()).find(fragment), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("bad_path.csv"), std::string::npos) << e.what();
+  }
+}
+
+}  // namespace
+
+TEST(Trajectory, SplineInterpolatesAndDerivativeMatchesCentralDifferences) {
+  std::mt19937 rng(5);
+  std::normal_distribution<double> nd(0.0, 0.05);
+  std::vector<double> s = {0.0, 0.3, 0.7, 1.2, 1.5, 2.4, 3.0};
+  Eigen::MatrixX3d pts(7, 3);
+  for (int i = 0; i < 7; ++i) pts.row(i) << nd(rng), nd(rng), nd(rng);
+  const auto tr = ReferenceTrajectory::from_points(s, pts);
+  for (int i = 0; i < 7; ++i) {
+    Vec3 p, v;
+    tr.evaluate(s[i], p, v);
+    EXPECT_LT((p - pts.row(i).transpose()).norm(), 1e-13);
+  }
+  Vec3 p, v;
+  tr.evaluate(0.0, p, v);
+  EXPECT_LT(v.norm(), 1e-13);  // clamped: rest-to-rest
+  tr.evaluate(3.0, p, v);
+  EXPECT_LT(v.norm(), 1e-13);
+  const double h = 1e-6;
+  for (double q = 0.01; q < 2.99; q += 0.0137) {
+    Vec3 pp, pm, vv, dummy;
+    tr.evaluate(q + h, pp, dummy);
+    tr.evaluate(q - h, pm, dummy);
+    tr.evaluate(q, p, vv);
+    EXPECT_LT(((pp - pm) / (2 * h) - vv).norm(), 1e-7) << "s = " << q;
+  }
+  // C2 at interior knots: the second derivatives of neighbouring segments agree.
+  const auto& c = tr.coefficients();
+  for (int k = 0; k + 1 < 6; ++k) {
+    const double hk = s[k + 1] - s[k];
+    const Eigen::RowVector3d acc_left = 2 * c.row(4 * k + 2) + 6 * hk * c.row(4 * k + 3);
+    EXPECT_LT((acc_left - 2 * c.row(4 * (k + 1) + 2)).norm(), 1e-9);
+  }
+}
+
+TEST(Trajectory, RealReferencePath) {
+  const auto tr = real_path();
+  EXPECT_EQ(tr.knots().size(), 495u);
+  EXPECT_NEAR(tr.duration(), 4.94, 1e-12);
+  EXPECT_GT(tr.length(), 0.38);
+  EXPECT_LT(tr.length(), 0.40);
+  // arc length against the polyline of a dense evaluation
+  double poly = 0.0;
+  Vec3 prev, v;
+  tr.evaluate(0.0, prev, v);
+  for (int i = 1; i <= 100000; ++i) {
+    Vec3 p;
+    tr.evaluate(tr.duration() * i / 100000, p, v);
+    poly += (p - prev).norm();
+    prev = p;
+  }
+  EXPECT_NEAR(tr.length(), poly, 1e-6);
+  const Vec3 start(0.3, 0.2, 0.1);
+  const auto shifted = ReferenceTrajectory::from_csv(kCsv, start);
+  Vec3 p0;
+  shifted.evaluate(0.0, p0, v);
+  EXPECT_LT((p0 - start).norm(), 1e-15);
+}
+
+TEST(Trajectory, BadCsvMessagesNameRowAndColumn) {
+  expect_error("p_x,p_y\n0,0\n1,1\n", "missing column 'p_z'");
+  expect_error("p_x,p_y,p_z\n0,0,0\n1,nan,0\n", "row 2 (line 3), column 'p_y': not finite");
+  expect_error("t,p_x,p_y,p_z\n0,0,0,0\n0,1,0,0\n", "row 2 (line 3), column 't'");
+  expect_error("p_x,p_y,p_z\n0,0,0\n", "need at least 2 data rows");
+  EXPECT_THROW(ReferenceTrajectory::from_csv(testing::TempDir() + "does_not_exist.csv"), rgc::Error);
+}
+
+TEST(Trajectory, BadPointsRejected) {
+  Eigen::MatrixX3d pts = Eigen::MatrixX3d::Zero(3, 3);
+  EXPECT_THROW(ReferenceTrajectory::from_points({0.0, 1.0, 1.0}, pts), rgc::InvalidArgument);
+  EXPECT_THROW(ReferenceTrajectory::from_points({0.0, 1.0}, pts), rgc::InvalidArgument);
+}
+
+TEST(Trajectory, ProjectionIsGlobalMinimumAndOrthogonal) {
+  const auto tr = real_path();
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> us(0.0, tr.duration());
+  std::normal_distribution<double> nd(0.0, 0.01);
+  int interior = 0;
+  for (int i = 0; i < 60; ++i) {
+    Vec3 p, v;
+    tr.evaluate(us(rng), p, v);
+    const Vec3 x = p + Vec3(nd(rng), nd(rng), nd(rng));
+    rgc::ProjectionState st;
+    const auto r = tr.project(x, st);
+    EXPECT_TRUE(r.global);
+    EXPECT_LE((x - r.x_ref).norm(), dense_distance(tr, x) + 1e-12);
+    if (r.s > 1e-6 && r.s < tr.duration() - 1e-6) {
+      ++interior;
+      EXPECT_LT(std::abs((x - r.x_ref).dot(r.xd_ref)), 1e-9);  // Eq. (43)
+    }
+  }
+  EXPECT_GT(interior, 50);
+}
+
+TEST(Trajectory, WarmStartAndGlobalFallbackAllocationFree) {
+  const auto tr = real_path();
+  rgc::ProjectionState st;
+  Vec3 a, b, v;
+  tr.evaluate(1.0, a, v);
+  tr.evaluate(4.2, b, v);
+  rgc::test::AllocationCounter count;
+  const auto r0 = tr.project(a, st);
+  const auto r1 = tr.project(a + Vec3(0.0, 0.0, 0.002), st);
+  const auto r2 = tr.project(b, st);  // a jump far outside the local window
+  EXPECT_EQ(count.allocations(), 0u) << "project allocated";
+  EXPECT_TRUE(r0.global);
+  EXPECT_FALSE(r1.global);
+  EXPECT_TRUE(r2.global);
+  EXPECT_NEAR(r2.s, 4.2, 1e-6);
+  EXPECT_NEAR(st.s_prev, r2.s, 0.0);
+}
+
+TEST(PassTracker, OutAndBackRepetitions) {
+  rgc::PassOptions o;
+  o.repetitions = 3;
+  rgc::PassTracker tr(2.0, o);
+  rgc::test::AllocationCounter count;
+  int flips = 0;
+  double last_dir = tr.direction(), last_progress = 0.0;
+  for (int rep = 0; rep < 3; ++rep) {
+    for (int i = 0; i <= 100; ++i) {
+      tr.update(2.0 * i / 100.0);
+      if (tr.direction() != last_dir) ++flips;
+      last_dir = tr.direction();
+      EXPECT_GE(tr.progress().progress, last_progress);
+      last_progress = tr.progress().progress;
+    }
+    EXPECT_FALSE(tr.progress().outward);
+    for (int i = 100; i >= 0; --i) {
+      tr.update(2.0 * i / 100.0);
+      if (tr.direction() != last_dir) ++flips;
+      last_dir = tr.direction();
+    }
+    EXPECT_EQ(tr.progress().repetition, rep + 1);
+  }
+  EXPECT_EQ(count.allocations(), 0u);
+  EXPECT_TRUE(tr.progress().completed);
+  EXPECT_DOUBLE_EQ(tr.progress().progress, 1.0);
+  EXPECT_EQ(flips, 6);
+  EXPECT_THROW(rgc::PassTracker(0.0), rgc::ConfigError);
+}
