@@ -1,0 +1,700 @@
+"""A real UR5e / UR5 (CB3) behind rgc's robot interface, through ur_rtde (docs/hardware.md).
+
+``URRobot`` is the backend: ``read_state`` / ``write_command`` / ``stop``, the same three calls as
+the simulated arm. ``run_loop`` paces a control tick at the robot's rate with ur_rtde's
+``initPeriod()``/``waitPeriod()``, kicks the RTDE watchdog every period, applies the command checks
+before every ``speedL``, watches the robot's safety mode, and stops the arm on every way out
+(normal end, exception, Ctrl-C, SIGTERM). ``zero_ft_sensor`` zeroes the F/T sensor only when the
+arm is still and unloaded. ``ForceFilter`` holds the prototype's optional soft deadband and
+exponential smoothing.
+
+ur_rtde is the optional extra ``rgc[ur]``. The backend takes factories for the control, receive
+and dashboard interfaces; they default to the real modules and are imported only when a robot is
+actually connected, so this module imports without ur_rtde (tests inject
+``rgc.robots.ur_rtde_double``).
+"""
+from __future__ import annotations
+
+import dataclasses
+import gc
+import math
+import signal
+import socket
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+import rgc
+
+from .command_check import CommandCheck, CommandCheckParams
+
+#: Nominal RTDE rate of each supported arm [Hz]: e-Series 500, CB3 125.
+RATES_HZ = {"ur5e": 500.0, "ur5": 125.0}
+#: The series of each supported arm, as the controller's major PolyScope version tells it.
+SERIES = {"ur5e": "e-Series", "ur5": "CB3"}
+#: UR safety modes (getSafetyMode), for messages and events.
+SAFETY_MODES = {
+    1: "NORMAL",
+    2: "REDUCED",
+    3: "PROTECTIVE_STOP",
+    4: "RECOVERY",
+    5: "SAFEGUARD_STOP",
+    6: "SYSTEM_EMERGENCY_STOP",
+    7: "ROBOT_EMERGENCY_STOP",
+    8: "VIOLATION",
+    9: "FAULT",
+    10: "VALIDATE_JOINT_ID",
+    11: "UNDEFINED_SAFETY_MODE",
+    12: "AUTOMATIC_MODE_SAFEGUARD_STOP",
+    13: "SYSTEM_THREE_POSITION_ENABLING_STOP",
+}
+#: Safety modes in which the arm may move under our command.
+SAFETY_MODES_RUN = frozenset({1, 2})
+SAFETY_MODES_EMERGENCY = frozenset({6, 7})
+RTDE_PORT = 30004
+DASHBOARD_PORT = 29999
+#: The RTDE watchdog must expect a kick at least this often [Hz] (the issue: >= 50 Hz).
+MIN_WATCHDOG_HZ = 50.0
+
+
+class HardwareError(rgc.Error):
+    """The robot cannot be used as asked (not reachable, extra missing, wrong model, refused)."""
+
+
+class ZeroingRefused(HardwareError):
+    """The F/T sensor was not zeroed because the arm was not still and unloaded."""
+
+
+# ------------------------------------------------------------------------------------------------
+# Configuration
+# ------------------------------------------------------------------------------------------------
+
+
+@dataclass
+class URConfig:
+    """Everything the UR backend needs. Units in the comments; ``validate()`` names a bad field."""
+
+    robot: str = "ur5e"                   # ur5e (e-Series, 500 Hz) | ur5 (CB3, 125 Hz)
+    host: str = ""                        # the robot's IP address
+    rate_hz: float | None = None          # [Hz] None: the arm's nominal rate (RATES_HZ)
+    connect_timeout_s: float = 3.0        # [s] TCP probe of the RTDE port before ur_rtde connects
+    watchdog_hz: float = MIN_WATCHDOG_HZ  # [Hz] RTDE watchdog: the arm stops if not kicked this often
+    speedl_acceleration: float = 10.0     # [m/s^2] speedL's acceleration (the prototype's 10)
+    stop_acceleration: float = 2.5        # [m/s^2] speedStop's deceleration
+    payload_kg: float | None = None       # [kg] setPayload mass; None: keep the installation's
+    payload_cog_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # [m] payload centre of gravity in tool0
+    require_zero_tcp_offset: bool = True  # refuse a TCP offset: rgc works at tool0 (DESIGN.md)
+    # F/T zeroing: only when |v| < still_speed for still_window_s and |F| <= zero_max_force then.
+    zero_ft: bool = True
+    still_speed: float = 0.005            # [m/s]
+    still_window_s: float = 0.5           # [s]
+    still_timeout_s: float = 5.0          # [s] give up (refuse) if no still window within this
+    zero_max_force: float = 10.0          # [N] refuse to zero above this |F| during the still window
+    # Force handling, per tick (defaults: the paper, no filter; prototype: 2.0 and 0.75).
+    force_deadband: float = 0.0           # [N] soft deadband: f < d -> max(0, 2 f - d); 0 = off
+    force_smoothing_tau_s: float = 0.0    # [s] exponential smoothing time constant; 0 = off
+    orientation_gain: float = 1.0         # [1/s] hold the start orientation: w = k * rotvec(R0 R^T)
+    max_consecutive_overruns: int = 10    # loop bodies in a row longer than a period -> stop
+    command_check: CommandCheckParams = field(default_factory=CommandCheckParams)
+
+    @property
+    def period_s(self) -> float:
+        return 1.0 / self.effective_rate_hz
+
+    @property
+    def effective_rate_hz(self) -> float:
+        return float(self.rate_hz) if self.rate_hz is not None else RATES_HZ[self.robot]
+
+    def validate(self) -> "URConfig":
+        def bad(name: str, why: str) -> None:
+            raise rgc.ConfigError(f"hardware config: {name} = {getattr(self, name)!r}: {why}")
+
+        if self.robot not in RATES_HZ:
+            bad("robot", f"must be one of {', '.join(RATES_HZ)}")
+        if self.rate_hz is not None and not (0 < self.rate_hz <= 500):
+            bad("rate_hz", "must be in (0, 500]")
+        for name in ("connect_timeout_s", "speedl_acceleration", "stop_acceleration", "still_speed",
+                     "still_window_s", "still_timeout_s", "zero_max_force"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                bad(name, "must be a finite number > 0")
+        if not (self.watchdog_hz >= MIN_WATCHDOG_HZ and math.isfinite(self.watchdog_hz)):
+            bad("watchdog_hz", f"must be >= {MIN_WATCHDOG_HZ:g} Hz")
+        if self.watchdog_hz > self.effective_rate_hz:
+            bad("watchdog_hz", f"cannot exceed the control rate {self.effective_rate_hz:g} Hz (kicked once a period)")
+        if self.still_timeout_s < self.still_window_s:
+            bad("still_timeout_s", "must be >= still_window_s")
+        if self.payload_kg is not None and not (math.isfinite(self.payload_kg) and 0 <= self.payload_kg <= 5.0):
+            bad("payload_kg", "must be in [0, 5] kg (UR5e payload)")
+        if len(self.payload_cog_m) != 3 or not all(math.isfinite(c) for c in self.payload_cog_m):
+            bad("payload_cog_m", "must be 3 finite numbers [m]")
+        for name in ("force_deadband", "force_smoothing_tau_s", "orientation_gain"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                bad(name, "must be a finite number >= 0")
+        if self.max_consecutive_overruns < 1:
+            bad("max_consecutive_overruns", "must be >= 1")
+        self.command_check.validate()
+        return self
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "URConfig":
+        """Build from a dict of the field names (a ``[ur]`` TOML table); unknown keys are an error."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        d = dict(d)
+        for key in d:
+            if key not in names:
+                raise rgc.ConfigError(f"hardware config: unknown key {key!r} (known: {', '.join(sorted(names))})")
+        if "command_check" in d:
+            d["command_check"] = CommandCheckParams.from_dict(d["command_check"])
+        if "payload_cog_m" in d:
+            d["payload_cog_m"] = tuple(float(c) for c in d["payload_cog_m"])
+        return cls(**d).validate()
+
+
+# ------------------------------------------------------------------------------------------------
+# ur_rtde factories
+# ------------------------------------------------------------------------------------------------
+
+
+def _import_ur_rtde(module: str):
+    try:
+        return __import__(module)
+    except ImportError as exc:
+        raise HardwareError(
+            f"ur_rtde is not installed ({exc.name or module} missing): pip install 'rgc[ur]'") from None
+
+
+def real_control_factory(hostname: str, frequency: float):
+    """``rtde_control.RTDEControlInterface(hostname, frequency)`` (uploads ur_rtde's control script)."""
+    return _import_ur_rtde("rtde_control").RTDEControlInterface(hostname, frequency)
+
+
+def real_receive_factory(hostname: str, frequency: float):
+    """``rtde_receive.RTDEReceiveInterface(hostname, frequency)``."""
+    return _import_ur_rtde("rtde_receive").RTDEReceiveInterface(hostname, frequency)
+
+
+def real_dashboard_factory(hostname: str):
+    """``dashboard_client.DashboardClient(hostname)`` (not yet connected)."""
+    return _import_ur_rtde("dashboard_client").DashboardClient(hostname)
+
+
+def probe(host: str, port: int = RTDE_PORT, timeout_s: float = 3.0) -> None:
+    """Open and close a TCP connection to host:port within timeout_s, or raise HardwareError.
+
+    ur_rtde's own connect can take much longer to give up on an address with nothing behind it;
+    this bounds the time to the one clear line the CLI prints.
+    """
+    try:
+        with socket.create_connection((host, port), timeout=timeout_s):
+            pass
+    except OSError as exc:
+        reason = f"no answer within {timeout_s:g} s" if isinstance(exc, socket.timeout) else (exc.strerror or str(exc))
+        raise HardwareError(f"no UR robot at {host}:{port} ({reason})") from None
+
+
+def series_from_version(version: str) -> str | None:
+    """'URSoftware 5.11.1...' -> 'e-Series'; 'URSoftware 3.15...' -> 'CB3'; None if not parseable."""
+    for token in version.replace("(", " ").split():
+        head = token.split(".")[0]
+        if head.isdigit() and "." in token:
+            major = int(head)
+            return "e-Series" if major >= 5 else ("CB3" if major == 3 else None)
+    return None
+
+
+# ------------------------------------------------------------------------------------------------
+# State and command (field names of rgc::RobotState / rgc::RobotCommand, robot_interface.hpp)
+# ------------------------------------------------------------------------------------------------
+
+
+@dataclass
+class URState:
+    """One sample of the arm; the field names and frames of ``rgc::RobotState``.
+
+    Cartesian values are in ``base`` at ``tool0`` (zero TCP offset).
+    """
+
+    t: float = 0.0                    # [s] robot time stamp (getTimestamp)
+    sequence: int = 0                 # incremented for every fresh sample (new time stamp)
+    q: np.ndarray = field(default_factory=lambda: np.zeros(6))           # [rad]
+    qd: np.ndarray = field(default_factory=lambda: np.zeros(6))          # [rad/s]
+    pose: np.ndarray = field(default_factory=lambda: np.zeros(6))        # [m; rad] x y z rx ry rz (axis-angle)
+    T_base_tool0: np.ndarray = field(default_factory=lambda: np.eye(4))  # pose of tool0 in base
+    tcp_twist: np.ndarray = field(default_factory=lambda: np.zeros(6))   # [m/s; rad/s]
+    wrench_base: np.ndarray = field(default_factory=lambda: np.zeros(6))  # [N; N m] as read (zeroed sensor)
+    safety_mode: int = 1              # UR safety mode (SAFETY_MODES)
+    protective_stop: bool = False
+    emergency_stop: bool = False
+
+    def tcp_position(self) -> np.ndarray:
+        return self.T_base_tool0[:3, 3]
+
+    def force(self) -> np.ndarray:
+        return self.wrench_base[:3]
+
+
+def rotvec_to_matrix(r: Sequence[float]) -> np.ndarray:
+    """Rodrigues: axis-angle [rad] -> rotation matrix."""
+    rx, ry, rz = float(r[0]), float(r[1]), float(r[2])
+    th = math.sqrt(rx * rx + ry * ry + rz * rz)
+    if th < 1e-12:
+        return np.eye(3)
+    kx, ky, kz = rx / th, ry / th, rz / th
+    c, s = math.cos(th), math.sin(th)
+    v = 1.0 - c
+    return np.array([
+        [c + kx * kx * v, kx * ky * v - kz * s, kx * kz * v + ky * s],
+        [ky * kx * v + kz * s, c + ky * ky * v, ky * kz * v - kx * s],
+        [kz * kx * v - ky * s, kz * ky * v + kx * s, c + kz * kz * v],
+    ])
+
+
+def matrix_to_rotvec(R: np.ndarray) -> np.ndarray:
+    """Rotation matrix -> axis-angle [rad] (angle in [0, pi])."""
+    c = max(-1.0, min(1.0, (R[0, 0] + R[1, 1] + R[2, 2] - 1.0) / 2.0))
+    th = math.acos(c)
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if th < 1e-9:
+        return 0.5 * w
+    if math.pi - th < 1e-6:  # near pi: axis from the diagonal
+        axis = np.sqrt(np.maximum((np.diag(R) + 1.0) / 2.0, 0.0))
+        i = int(np.argmax(axis))
+        axis[(i + 1) % 3] = math.copysign(axis[(i + 1) % 3], R[i, (i + 1) % 3])
+        axis[(i + 2) % 3] = math.copysign(axis[(i + 2) % 3], R[i, (i + 2) % 3])
+        return th * axis / np.linalg.norm(axis)
+    return th / (2.0 * math.sin(th)) * w
+
+
+# ------------------------------------------------------------------------------------------------
+# Force handling
+# ------------------------------------------------------------------------------------------------
+
+
+class ForceFilter:
+    """The per-tick force path: optional soft deadband, then optional exponential smoothing.
+
+    Paper default: both off (F_h is the zeroed sensor reading). Prototype (implementation notes,
+    "Force sensing"): deadband 2 N with f -> max(0, 2 f - 2) below it, direction kept, then an
+    exponential moving average with time constant 0.75 s. With a deadband d the map is
+    f -> max(0, 2 f - d) for f < d (continuous at f = d, zero below d / 2).
+    """
+
+    def __init__(self, deadband: float = 0.0, tau_s: float = 0.0) -> None:
+        self.deadband = float(deadband)  # [N]
+        self.tau_s = float(tau_s)        # [s]
+        self._y = np.zeros(3)
+        self._started = False
+
+    def reset(self) -> None:
+        self._y[:] = 0.0
+        self._started = False
+
+    def __call__(self, F: np.ndarray, dt: float) -> np.ndarray:
+        """Filter one force sample F [N] (3,) taken dt [s] after the previous one."""
+        x = np.asarray(F, dtype=float)[:3].copy()
+        d = self.deadband
+        if d > 0.0:
+            f = math.sqrt(float(x @ x))
+            if f < d:
+                x *= (max(0.0, 2.0 * f - d) / f) if f > 0.0 else 0.0
+        if self.tau_s > 0.0:
+            if not self._started:
+                self._y[:] = x
+                self._started = True
+            else:
+                self._y += (1.0 - math.exp(-dt / self.tau_s)) * (x - self._y)
+            return self._y.copy()
+        return x
+
+
+# ------------------------------------------------------------------------------------------------
+# The backend
+# ------------------------------------------------------------------------------------------------
+
+
+class URRobot:
+    """A UR arm through ur_rtde: read_state / write_command / stop, plus connect and the watchdog.
+
+    Args:
+      config: a validated URConfig (host, robot, rate, ...).
+      control_factory(host, frequency), receive_factory(host, frequency), dashboard_factory(host):
+        default to ur_rtde's RTDEControlInterface, RTDEReceiveInterface and DashboardClient.
+      probe_timeout_s: None = probe the RTDE port with the config's timeout when the real factories
+        are used (skipped with injected factories); 0 = never probe.
+      dry_run: every motion command is sent as speedL of zeros (the loop still runs and records
+        what it would have sent).
+    """
+
+    def __init__(self, config: URConfig, *, control_factory: Callable | None = None,
+                 receive_factory: Callable | None = None, dashboard_factory: Callable | None = None,
+                 probe_timeout_s: float | None = None, dry_run: bool = False) -> None:
+        self.config = config.validate()
+        self._real = receive_factory is None
+        self._control_factory = control_factory or real_control_factory
+        self._receive_factory = receive_factory or real_receive_factory
+        self._dashboard_factory = dashboard_factory or (real_dashboard_factory if self._real else None)
+        self._probe_timeout_s = (config.connect_timeout_s if self._real else 0.0) if probe_timeout_s is None \
+            else probe_timeout_s
+        self.dry_run = dry_run
+        self.control = None
+        self.receive = None
+        self.controller_version: str | None = None
+        self.rate_hz = config.effective_rate_hz
+        self.period_s = 1.0 / self.rate_hz
+        self._last_t = None
+        self._sequence = 0
+        self._zero6 = [0.0] * 6
+        self.stopped = False
+
+    def n_joints(self) -> int:
+        return 6
+
+    # -- connection -------------------------------------------------------------------------------
+    def detect_series(self) -> str | None:
+        """Ask the dashboard server for the PolyScope version; returns 'e-Series', 'CB3' or None."""
+        if self._dashboard_factory is None:
+            return None
+        try:
+            dash = self._dashboard_factory(self.config.host)
+            dash.connect(int(self.config.connect_timeout_s * 1000))
+            try:
+                self.controller_version = str(dash.polyscopeVersion())
+            finally:
+                dash.disconnect()
+        except RuntimeError:
+            return None
+        return series_from_version(self.controller_version)
+
+    def connect(self, control: bool = True) -> None:
+        """Probe, check the controller series against config.robot, connect receive (and control).
+
+        control=False connects the receive interface only: nothing is uploaded, nothing can move.
+        \\throws HardwareError: unreachable, ur_rtde missing, wrong series, TCP offset set.
+        """
+        cfg = self.config
+        if self._real:  # the missing extra is the first thing to say
+            _import_ur_rtde("rtde_receive")
+            if control:
+                _import_ur_rtde("rtde_control")
+        if self._probe_timeout_s:
+            probe(cfg.host, RTDE_PORT, self._probe_timeout_s)
+        series = self.detect_series()
+        if series is not None and series != SERIES[cfg.robot]:
+            raise HardwareError(
+                f"the robot at {cfg.host} runs {self.controller_version} ({series}), "
+                f"but --robot {cfg.robot} ({SERIES[cfg.robot]}) was given")
+        try:
+            self.receive = self._receive_factory(cfg.host, self.rate_hz)
+            if control:
+                self.control = self._control_factory(cfg.host, self.rate_hz)
+        except RuntimeError as exc:
+            self.close()
+            raise HardwareError(f"ur_rtde could not connect to {cfg.host}: {exc}") from None
+        if control and cfg.require_zero_tcp_offset:
+            offset = [float(v) for v in self.control.getTCPOffset()]
+            if any(abs(v) > 1e-9 for v in offset):
+                self.close()
+                raise HardwareError(
+                    f"the robot's TCP offset is {offset}, rgc works at tool0: set the TCP to zero in "
+                    "the installation (or require_zero_tcp_offset = false and shift the workspace)")
+
+    def prepare(self) -> None:
+        """Payload from config, then the RTDE watchdog (kicked every period from here on)."""
+        cfg = self.config
+        if cfg.payload_kg is not None:
+            if not self.control.setPayload(float(cfg.payload_kg), [float(c) for c in cfg.payload_cog_m]):
+                raise HardwareError(f"setPayload({cfg.payload_kg} kg, {list(cfg.payload_cog_m)}) was refused")
+        if not self.control.setWatchdog(float(cfg.watchdog_hz)):
+            raise HardwareError(f"setWatchdog({cfg.watchdog_hz} Hz) was refused")
+
+    # -- the robot interface ----------------------------------------------------------------------
+    def read_state(self, state: URState | None = None) -> URState:
+        """Fill `state` (or a new URState) with the latest RTDE sample."""
+        s = state if state is not None else URState()
+        r = self.receive
+        t = float(r.getTimestamp())
+        pose = r.getActualTCPPose()
+        s.pose[:] = pose
+        s.T_base_tool0[:3, :3] = rotvec_to_matrix(pose[3:])
+        s.T_base_tool0[:3, 3] = pose[:3]
+        s.tcp_twist[:] = r.getActualTCPSpeed()
+        s.wrench_base[:] = r.getActualTCPForce()
+        s.q[:] = r.getActualQ()
+        s.qd[:] = r.getActualQd()
+        mode = int(r.getSafetyMode())
+        s.safety_mode = mode
+        s.protective_stop = mode not in SAFETY_MODES_RUN and mode not in SAFETY_MODES_EMERGENCY
+        s.emergency_stop = mode in SAFETY_MODES_EMERGENCY
+        if t != self._last_t:
+            self._sequence += 1
+            self._last_t = t
+        s.t = t
+        s.sequence = self._sequence
+        return s
+
+    def write_command(self, twist_base: Sequence[float]) -> bool:
+        """speedL(twist [m/s; rad/s] in base); zeros in a dry run. False if ur_rtde refused it."""
+        xd = self._zero6 if self.dry_run else [float(v) for v in twist_base]
+        return bool(self.control.speedL(xd, self.config.speedl_acceleration, 0.0))
+
+    def kick_watchdog(self) -> None:
+        self.control.kickWatchdog()
+
+    def stop(self) -> None:
+        """speedStop() then stopScript(). Never raises (the last thing called on every exit)."""
+        if self.control is None or self.stopped:
+            return
+        self.stopped = True
+        for call in (lambda: self.control.speedStop(self.config.stop_acceleration), self.control.stopScript):
+            try:
+                call()
+            except Exception:  # noqa: BLE001 - stopping must go on whatever the link says
+                pass
+
+    def close(self) -> None:
+        """stop(), then disconnect both interfaces. Never raises."""
+        self.stop()
+        for iface in (self.control, self.receive):
+            if iface is not None:
+                try:
+                    iface.disconnect()
+                except Exception:  # noqa: BLE001
+                    pass
+        self.control = None
+        self.receive = None
+
+
+# ------------------------------------------------------------------------------------------------
+# Zeroing the F/T sensor
+# ------------------------------------------------------------------------------------------------
+
+
+def zero_ft_sensor(robot: URRobot) -> dict:
+    """Zero the F/T sensor once the arm has been still and unloaded for a window.
+
+    Paced at the robot's rate (kicking the watchdog): waits up to still_timeout_s for still_window_s
+    in which |v_tcp| < still_speed; then, if max |F| in that window exceeds zero_max_force, refuses
+    (someone or something is loading the arm) without zeroing. Returns what it saw.
+    \\throws ZeroingRefused.
+    """
+    cfg = robot.config
+    n_window = max(1, int(round(cfg.still_window_s * robot.rate_hz)))
+    n_max = int(math.ceil(cfg.still_timeout_s * robot.rate_hz))
+    speeds: list[float] = []
+    forces: list[float] = []
+    c = robot.control
+    r = robot.receive
+    for _ in range(n_max):
+        t0 = c.initPeriod()
+        v = r.getActualTCPSpeed()
+        F = r.getActualTCPForce()
+        mode = int(r.getSafetyMode())
+        c.kickWatchdog()
+        if mode not in SAFETY_MODES_RUN:
+            raise ZeroingRefused(f"not zeroing the F/T sensor: the robot is in {SAFETY_MODES.get(mode, mode)}")
+        speed = math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
+        if speed >= cfg.still_speed:
+            speeds.clear()
+            forces.clear()
+        else:
+            speeds.append(speed)
+            forces.append(math.sqrt(F[0] ** 2 + F[1] ** 2 + F[2] ** 2))
+        if len(speeds) >= n_window:
+            f_max = max(forces)
+            if f_max > cfg.zero_max_force:
+                raise ZeroingRefused(
+                    f"not zeroing the F/T sensor: |F| reached {f_max:.1f} N > {cfg.zero_max_force:g} N while "
+                    "the arm was still; take hands and objects off the arm (check the payload) and retry")
+            if not c.zeroFtSensor():
+                raise ZeroingRefused("zeroFtSensor() was refused by the robot")
+            c.waitPeriod(t0)
+            return {"f_max_before": f_max, "speed_max": max(speeds), "window_s": cfg.still_window_s}
+        c.waitPeriod(t0)
+    raise ZeroingRefused(
+        f"not zeroing the F/T sensor: the arm did not stay still (|v| < {cfg.still_speed:g} m/s) for "
+        f"{cfg.still_window_s:g} s within {cfg.still_timeout_s:g} s")
+
+
+# ------------------------------------------------------------------------------------------------
+# The loop
+# ------------------------------------------------------------------------------------------------
+
+
+class TrialStop(Exception):
+    """Raised inside the loop to end it early; `reason` becomes the result's reason."""
+
+    def __init__(self, reason: str, event: dict | None = None) -> None:
+        super().__init__(reason)
+        self.reason = reason
+        self.event = event
+
+
+@dataclass
+class LoopResult:
+    """What a run_loop call did."""
+
+    reason: str                     # completed | fault | sigterm | interrupted | exception
+    periods: int                    # control periods run
+    duration_s: float               # [s] robot time from the first to the last sample
+    body_s: np.ndarray              # [s] per period: read + tick + checks + speedL (perf_counter)
+    overruns: int                   # periods whose body took longer than a period
+    events: list[dict]              # phase and fault events (events.jsonl objects)
+    error: BaseException | None = None
+
+    @property
+    def completed(self) -> bool:
+        return self.reason == "completed"
+
+
+#: A control tick: tick(k, state, dt) -> twist [m/s; rad/s] in base (6 numbers), or None to end.
+Tick = Callable[[int, URState, float], Sequence[float] | None]
+
+
+class _SigtermToStop:
+    """While active (main thread only), SIGTERM sets a flag the loop checks once a period."""
+
+    def __init__(self) -> None:
+        self.requested = False
+        self._previous = None
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGTERM, self._handle)
+        return self
+
+    def _handle(self, signum, frame) -> None:
+        self.requested = True
+
+    def __exit__(self, *exc) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGTERM, self._previous)
+
+
+def orientation_hold(R0: np.ndarray, state: URState, gain: float) -> np.ndarray:
+    """[rad/s] angular velocity that turns tool0 back to R0: w = gain * rotvec(R0 R^T) (in base)."""
+    if gain <= 0.0:
+        return np.zeros(3)
+    return gain * matrix_to_rotvec(R0 @ state.T_base_tool0[:3, :3].T)
+
+
+def run_loop(robot: URRobot, tick: Tick, *, max_periods: int, zero: bool | None = None,
+             on_period: Callable[[int, URState, np.ndarray, np.ndarray, str], None] | None = None) -> LoopResult:
+    """Run `tick` once per robot period for at most max_periods, safely. Always stops the arm.
+
+    Order: payload and watchdog (``prepare``), F/T zeroing (if config.zero_ft / `zero`), then per
+    period: initPeriod -> read_state -> safety mode check (a protective or emergency stop ends the
+    trial with a fault event; never resumed) -> force filter -> tick -> orientation hold -> command
+    checks -> speedL (zeros in a dry run) -> kickWatchdog -> waitPeriod. On every exit (end of
+    periods, tick returning None, fault, exception, KeyboardInterrupt, SIGTERM): speedStop(),
+    stopScript(), disconnect. The Python garbage collector is off for the duration.
+
+    `tick` gets the state with ``wrench_base[:3]`` already filtered. `on_period(k, state, requested,
+    sent, status)` is called after each speedL for telemetry (requested = the tick's twist with the
+    orientation hold, sent = what went to speedL).
+    """
+    cfg = robot.config
+    period = robot.period_s
+    events: list[dict] = []
+    body = np.zeros(max_periods)
+    state = URState()
+    check = CommandCheck(cfg.command_check)
+    force_filter = ForceFilter(cfg.force_deadband, cfg.force_smoothing_tau_s)
+    requested = np.zeros(6)
+    sent = np.zeros(6)
+    k = 0
+    overruns = 0
+    consecutive = 0
+    t_first = t_last = None
+    reason = "completed"
+    error: BaseException | None = None
+    gc_was_enabled = gc.isenabled()
+    perf = time.perf_counter
+    try:
+        with _SigtermToStop() as sigterm:
+            gc.disable()
+            robot.prepare()
+            events.append({"type": "phase", "name": "watchdog", "watchdog_hz": cfg.watchdog_hz})
+            if cfg.zero_ft if zero is None else zero:
+                info = zero_ft_sensor(robot)
+                events.append({"type": "phase", "name": "ft_zeroed", **info})
+            robot.read_state(state)
+            R0 = state.T_base_tool0[:3, :3].copy()
+            events.append({"type": "phase", "name": "start", "t": state.t, "dry_run": robot.dry_run,
+                           "rate_hz": robot.rate_hz, "pose": [float(v) for v in state.pose]})
+            control = robot.control
+            dt = period
+            while k < max_periods:
+                if sigterm.requested:
+                    raise TrialStop("sigterm", {"type": "phase", "name": "sigterm"})
+                t_start = control.initPeriod()
+                b0 = perf()
+                robot.read_state(state)
+                if state.safety_mode not in SAFETY_MODES_RUN:
+                    name = SAFETY_MODES.get(state.safety_mode, str(state.safety_mode))
+                    raise TrialStop("fault", {"type": "fault", "source": "robot", "fault": name,
+                                              "safety_mode": state.safety_mode, "t": state.t,
+                                              "message": f"robot entered {name}; trial stopped, not resumed"})
+                if t_first is None:
+                    t_first = state.t
+                elif state.t > t_last:
+                    dt = state.t - t_last
+                t_last = state.t
+                state.wrench_base[:3] = force_filter(state.wrench_base[:3], dt)
+                twist = tick(k, state, dt)
+                if twist is None:
+                    break
+                requested[:] = twist
+                if cfg.orientation_gain > 0.0:
+                    requested[3:] += orientation_hold(R0, state, cfg.orientation_gain)
+                status = check(state, requested, dt, sent)
+                if status == "stop":
+                    raise TrialStop("fault", {"type": "fault", "source": "safety", "fault": check.fault,
+                                              "t": state.t, "value": check.fault_value,
+                                              "message": f"command check: {check.fault}; trial stopped"})
+                if not robot.write_command(sent):
+                    raise TrialStop("fault", {"type": "fault", "source": "ur_rtde", "fault": "speedL_refused",
+                                              "t": state.t, "message": "speedL was refused (control script "
+                                              "not running or robot not in normal mode); trial stopped"})
+                control.kickWatchdog()
+                b = perf() - b0
+                body[k] = b
+                if b > period:
+                    overruns += 1
+                    consecutive += 1
+                    if consecutive >= cfg.max_consecutive_overruns:
+                        raise TrialStop("fault", {"type": "fault", "source": "loop", "fault": "overrun",
+                                                  "t": state.t, "value": consecutive,
+                                                  "message": f"{consecutive} periods in a row over "
+                                                  f"{period * 1e3:.1f} ms; trial stopped"})
+                else:
+                    consecutive = 0
+                if on_period is not None:
+                    on_period(k, state, requested, sent, status)
+                k += 1
+                control.waitPeriod(t_start)
+    except TrialStop as stop:
+        reason = stop.reason
+        if stop.event is not None:
+            events.append(stop.event)
+        if reason == "fault" and k < max_periods:
+            body[k] = 0.0
+    except KeyboardInterrupt as exc:
+        reason, error = "interrupted", exc
+        events.append({"type": "phase", "name": "interrupted"})
+    except BaseException as exc:  # noqa: BLE001 - recorded, the arm stopped, then re-raised by the caller
+        reason, error = "exception", exc
+        events.append({"type": "fault", "source": "exception", "fault": type(exc).__name__,
+                       "message": str(exc), "t": t_last})
+    finally:
+        robot.close()
+        if gc_was_enabled:
+            gc.enable()
+    events.append({"type": "phase", "name": "stopped", "reason": reason, "periods": k})
+    duration = (t_last - t_first) if t_first is not None and t_last is not None else 0.0
+    return LoopResult(reason=reason, periods=k, duration_s=duration, body_s=body[:k], overruns=overruns,
+                      events=events, error=error)
