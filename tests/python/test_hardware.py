@@ -386,7 +386,7 @@ def test_dry_run_sends_zero_velocity_but_runs_the_loop():
     robot = make_robot(double, dry_run=True, zero_ft=False)
     requested = []
     result = run_loop(robot, constant_tick([0.05, 0, 0, 0, 0, 0]), max_periods=20,
-                      on_period=lambda k, s, req, sent, st: requested.append(sent.copy()))
+                      on_period=lambda k, s, req, sent, st, b: requested.append(sent.copy()))
     assert result.completed
     assert speedl_args(double) == [[0.0] * 6] * 20
     assert requested[-1][0] > 0  # what would have been sent is still computed and recorded

@@ -98,6 +98,7 @@ class URConfig:
     force_smoothing_tau_s: float = 0.0    # [s] exponential smoothing time constant; 0 = off
     orientation_gain: float = 1.0         # [1/s] hold the start orientation: w = k * rotvec(R0 R^T)
     max_consecutive_overruns: int = 10    # loop bodies in a row longer than a period -> stop
+    reference_csv: str | None = None      # recorded path (base frame) for real trials; None: built-in exercise
     command_check: CommandCheckParams = field(default_factory=CommandCheckParams)
 
     @property
@@ -583,7 +584,8 @@ def orientation_hold(R0: np.ndarray, state: URState, gain: float) -> np.ndarray:
 
 
 def run_loop(robot: URRobot, tick: Tick, *, max_periods: int, zero: bool | None = None,
-             on_period: Callable[[int, URState, np.ndarray, np.ndarray, str], None] | None = None) -> LoopResult:
+             on_period: Callable[[int, URState, np.ndarray, np.ndarray, str, float], None] | None = None
+             ) -> LoopResult:
     """Run `tick` once per robot period for at most max_periods, safely. Always stops the arm.
 
     Order: payload and watchdog (``prepare``), F/T zeroing (if config.zero_ft / `zero`), then per
@@ -594,8 +596,9 @@ def run_loop(robot: URRobot, tick: Tick, *, max_periods: int, zero: bool | None 
     stopScript(), disconnect. The Python garbage collector is off for the duration.
 
     `tick` gets the state with ``wrench_base[:3]`` already filtered. `on_period(k, state, requested,
-    sent, status)` is called after each speedL for telemetry (requested = the tick's twist with the
-    orientation hold, sent = what went to speedL).
+    sent, status, body_s)` is called after each speedL for telemetry (requested = the tick's twist
+    with the orientation hold, sent = what the checks let through (speedL gets zeros instead in a
+    dry run), body_s = this period's loop body [s]).
     """
     cfg = robot.config
     period = robot.period_s
@@ -674,7 +677,7 @@ def run_loop(robot: URRobot, tick: Tick, *, max_periods: int, zero: bool | None 
                 else:
                     consecutive = 0
                 if on_period is not None:
-                    on_period(k, state, requested, sent, status)
+                    on_period(k, state, requested, sent, status, b)
                 k += 1
                 control.waitPeriod(t_start)
     except TrialStop as stop:
