@@ -431,17 +431,19 @@ def test_rotvec_conversions_match_scipy():
     for r in list(rng.normal(0, 1.2, (50, 3))) + [np.array([0.0, math.pi, 0.0]), np.zeros(3)]:
         R = ur.rotvec_to_matrix(r)
         assert np.allclose(R, Rotation.from_rotvec(r).as_matrix(), atol=1e-12)
-        back = ur.matrix_to_rotvec(R)
-        assert np.allclose(Rotation.from_rotvec(back).as_matrix(), R, atol=1e-9)
+        w, x, y, z = ur.quat_from_rotvec(r)
+        assert np.allclose(Rotation.from_quat([x, y, z, w]).as_matrix(), R, atol=1e-12)
 
 
 def test_orientation_hold_turns_back_to_the_start():
-    R0 = Rotation.from_rotvec([0.0, math.pi, 0.0]).as_matrix()
-    s = ur.URState()
-    tilt = Rotation.from_rotvec([0.05, -0.02, 0.03])
-    s.T_base_tool0[:3, :3] = tilt.as_matrix() @ R0
-    w = ur.orientation_hold(R0, s, gain=2.0)
-    assert np.allclose(w, -2.0 * tilt.as_rotvec(), atol=1e-12)
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        start = Rotation.from_rotvec(rng.normal(0, 1.5, 3))
+        tilt = Rotation.from_rotvec(rng.normal(0, 0.3, 3))
+        now = (tilt * start).as_rotvec()  # R = tilt R0, so R0 R^T = tilt^T
+        w = ur.orientation_hold(ur.quat_from_rotvec(start.as_rotvec()), now, gain=2.0)
+        assert np.allclose(w, -2.0 * tilt.as_rotvec(), atol=1e-9)
+    assert ur.orientation_hold(ur.quat_from_rotvec([0.1, 0.2, 0.3]), [0.1, 0.2, 0.3], 1.0) == pytest.approx((0, 0, 0))
 
 
 # ------------------------------------------------------------------------------------------------

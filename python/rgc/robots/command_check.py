@@ -63,71 +63,87 @@ class CommandCheckParams:
         return cls(**d).validate()
 
 
-def _clamp_norm(v: np.ndarray, max_norm: float) -> bool:
-    n = math.sqrt(float(v @ v))
+def _clamp_norm(v: list, max_norm: float) -> bool:
+    n = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
     if n > max_norm:
-        v *= max_norm / n
+        k = max_norm / n
+        v[0] *= k
+        v[1] *= k
+        v[2] *= k
         return True
     return False
 
 
 class CommandCheck:
-    """Stateful gate: call once per period; see the module docstring for the order."""
+    """Stateful gate: call once per period; see the module docstring for the order.
+
+    Plain float arithmetic on 3-vectors (no NumPy temporaries): this runs inside every period of
+    the Python hardware loop.
+    """
 
     def __init__(self, params: CommandCheckParams | None = None) -> None:
         self.params = (params or CommandCheckParams()).validate()
-        self.lower = np.array(self.params.workspace_lower, dtype=float)
-        self.upper = np.array(self.params.workspace_upper, dtype=float)
-        self.prev = np.zeros(6)  # last command sent [m/s; rad/s]
+        self.lower = [float(v) for v in self.params.workspace_lower]
+        self.upper = [float(v) for v in self.params.workspace_upper]
+        self.prev = [0.0] * 6  # last command sent [m/s; rad/s]
         self.fault: str | None = None
         self.fault_value = float("nan")
-        self._v = np.zeros(3)
 
     def _stop(self, fault: str, value: float, out: np.ndarray) -> str:
         if self.fault is None:
             self.fault, self.fault_value = fault, float(value)
         out[:] = 0.0
-        self.prev[:] = 0.0
+        self.prev = [0.0] * 6
         return "stop"
 
-    def __call__(self, state, requested: np.ndarray, dt: float, out: np.ndarray) -> str:
-        """Write the command to send into `out` (6,); return "ok", "limited" or "stop"."""
+    def __call__(self, state, requested, dt: float, out: np.ndarray) -> str:
+        """Write the command to send into `out` (6,); return "ok", "limited" or "stop".
+
+        `state` has ``t``, ``pose`` (x y z rx ry rz), ``tcp_twist`` and ``wrench_base`` (6 each);
+        `requested` is the twist [m/s; rad/s] the controller asks for; dt [s] the period.
+        """
         p = self.params
         if self.fault is not None:
             return self._stop(self.fault, self.fault_value, out)
-        x = state.T_base_tool0[:3, 3]
-        if not (math.isfinite(state.t) and np.isfinite(state.T_base_tool0).all() and np.isfinite(state.tcp_twist).all()):
+        pose = state.pose.tolist()
+        wrench = state.wrench_base.tolist()
+        # a sum is finite only if every term is (NaN and Inf propagate)
+        if not math.isfinite(state.t + sum(pose) + sum(state.tcp_twist.tolist())):
             return self._stop("NonFiniteState", float("nan"), out)
-        F = state.wrench_base[:3]
-        if not np.isfinite(state.wrench_base).all():
+        if not math.isfinite(sum(wrench)):
             return self._stop("NonFiniteForce", float("nan"), out)
-        f = math.sqrt(float(F @ F))
+        f = math.sqrt(wrench[0] ** 2 + wrench[1] ** 2 + wrench[2] ** 2)
         if f > p.stop_force:
             return self._stop("OverForce", f, out)
-        if not (np.isfinite(requested).all() and math.isfinite(dt) and dt > 0):
+        r = requested.tolist() if isinstance(requested, np.ndarray) else [float(x) for x in requested]
+        if len(r) != 6 or not math.isfinite(sum(r)) or not (math.isfinite(dt) and dt > 0):
             return self._stop("NonFiniteCommand", float("nan"), out)
-        out[:] = requested
-        v, w = out[:3], out[3:]
+        v, w = r[:3], r[3:]
         limited = _clamp_norm(v, p.max_tcp_speed)
         limited |= _clamp_norm(w, p.max_tcp_angular_speed)
-        for part, prev, rate in ((v, self.prev[:3], p.max_tcp_acceleration),
-                                 (w, self.prev[3:], p.max_tcp_angular_acceleration)):
-            dv = part - prev
+        prev = self.prev
+        for part, off, rate in ((v, 0, p.max_tcp_acceleration), (w, 3, p.max_tcp_angular_acceleration)):
+            dv = [part[0] - prev[off], part[1] - prev[off + 1], part[2] - prev[off + 2]]
             if _clamp_norm(dv, rate * dt):
-                part[:] = prev + dv
+                part[0], part[1], part[2] = prev[off] + dv[0], prev[off + 1] + dv[1], prev[off + 2] + dv[2]
                 limited = True
+        two_a = 2.0 * p.stop_acceleration
         for i in range(3):
-            if v[i] > 0.0:
-                d = max(0.0, self.upper[i] - x[i])
-            elif v[i] < 0.0:
-                d = max(0.0, x[i] - self.lower[i])
+            vi = v[i]
+            if vi > 0.0:
+                d = self.upper[i] - pose[i]
+            elif vi < 0.0:
+                d = pose[i] - self.lower[i]
             else:
                 continue
-            vmax = min(d / dt, math.sqrt(2.0 * p.stop_acceleration * d))
-            if abs(v[i]) > vmax:
-                v[i] = math.copysign(vmax, v[i])
+            d = d if d > 0.0 else 0.0
+            vmax = min(d / dt, math.sqrt(two_a * d))
+            if abs(vi) > vmax:
+                v[i] = vmax if vi > 0.0 else -vmax
                 limited = True
-        if not np.isfinite(out).all():
+        cmd = v + w
+        if not math.isfinite(sum(cmd)):
             return self._stop("NonFiniteCommand", float("nan"), out)
-        self.prev[:] = out
+        out[:] = cmd
+        self.prev = cmd
         return "limited" if limited else "ok"

@@ -239,36 +239,32 @@ class URState:
         return self.wrench_base[:3]
 
 
-def rotvec_to_matrix(r: Sequence[float]) -> np.ndarray:
-    """Rodrigues: axis-angle [rad] -> rotation matrix."""
-    rx, ry, rz = float(r[0]), float(r[1]), float(r[2])
+def _rotvec_rows(rx: float, ry: float, rz: float) -> tuple:
+    """Rodrigues in plain floats: axis-angle [rad] -> rotation matrix rows."""
     th = math.sqrt(rx * rx + ry * ry + rz * rz)
     if th < 1e-12:
-        return np.eye(3)
+        return ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
     kx, ky, kz = rx / th, ry / th, rz / th
     c, s = math.cos(th), math.sin(th)
     v = 1.0 - c
-    return np.array([
-        [c + kx * kx * v, kx * ky * v - kz * s, kx * kz * v + ky * s],
-        [ky * kx * v + kz * s, c + ky * ky * v, ky * kz * v - kx * s],
-        [kz * kx * v - ky * s, kz * ky * v + kx * s, c + kz * kz * v],
-    ])
+    return ((c + kx * kx * v, kx * ky * v - kz * s, kx * kz * v + ky * s),
+            (ky * kx * v + kz * s, c + ky * ky * v, ky * kz * v - kx * s),
+            (kz * kx * v - ky * s, kz * ky * v + kx * s, c + kz * kz * v))
 
 
-def matrix_to_rotvec(R: np.ndarray) -> np.ndarray:
-    """Rotation matrix -> axis-angle [rad] (angle in [0, pi])."""
-    c = max(-1.0, min(1.0, (R[0, 0] + R[1, 1] + R[2, 2] - 1.0) / 2.0))
-    th = math.acos(c)
-    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    if th < 1e-9:
-        return 0.5 * w
-    if math.pi - th < 1e-6:  # near pi: axis from the diagonal
-        axis = np.sqrt(np.maximum((np.diag(R) + 1.0) / 2.0, 0.0))
-        i = int(np.argmax(axis))
-        axis[(i + 1) % 3] = math.copysign(axis[(i + 1) % 3], R[i, (i + 1) % 3])
-        axis[(i + 2) % 3] = math.copysign(axis[(i + 2) % 3], R[i, (i + 2) % 3])
-        return th * axis / np.linalg.norm(axis)
-    return th / (2.0 * math.sin(th)) * w
+def rotvec_to_matrix(r: Sequence[float]) -> np.ndarray:
+    """Rodrigues: axis-angle [rad] (3,) -> rotation matrix (3, 3)."""
+    return np.array(_rotvec_rows(float(r[0]), float(r[1]), float(r[2])))
+
+
+def quat_from_rotvec(r: Sequence[float]) -> tuple[float, float, float, float]:
+    """Axis-angle [rad] -> unit quaternion (w, x, y, z)."""
+    rx, ry, rz = float(r[0]), float(r[1]), float(r[2])
+    th = math.sqrt(rx * rx + ry * ry + rz * rz)
+    if th < 1e-12:
+        return (1.0, 0.5 * rx, 0.5 * ry, 0.5 * rz)
+    k = math.sin(0.5 * th) / th
+    return (math.cos(0.5 * th), k * rx, k * ry, k * rz)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -282,35 +278,41 @@ class ForceFilter:
     Paper default: both off (F_h is the zeroed sensor reading). Prototype (implementation notes,
     "Force sensing"): deadband 2 N with f -> max(0, 2 f - 2) below it, direction kept, then an
     exponential moving average with time constant 0.75 s. With a deadband d the map is
-    f -> max(0, 2 f - d) for f < d (continuous at f = d, zero below d / 2).
+    f -> max(0, 2 f - d) for f < d (continuous at f = d, zero below d / 2). Plain floats: this
+    runs in every period of the hardware loop.
     """
 
     def __init__(self, deadband: float = 0.0, tau_s: float = 0.0) -> None:
         self.deadband = float(deadband)  # [N]
         self.tau_s = float(tau_s)        # [s]
-        self._y = np.zeros(3)
+        self._y = [0.0, 0.0, 0.0]
         self._started = False
 
     def reset(self) -> None:
-        self._y[:] = 0.0
+        self._y = [0.0, 0.0, 0.0]
         self._started = False
 
-    def __call__(self, F: np.ndarray, dt: float) -> np.ndarray:
-        """Filter one force sample F [N] (3,) taken dt [s] after the previous one."""
-        x = np.asarray(F, dtype=float)[:3].copy()
+    def __call__(self, F: Sequence[float], dt: float) -> list[float]:
+        """Filter one force sample F [N] (3 numbers) taken dt [s] after the previous one."""
+        x0, x1, x2 = float(F[0]), float(F[1]), float(F[2])
         d = self.deadband
         if d > 0.0:
-            f = math.sqrt(float(x @ x))
+            f = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
             if f < d:
-                x *= (max(0.0, 2.0 * f - d) / f) if f > 0.0 else 0.0
+                k = (max(0.0, 2.0 * f - d) / f) if f > 0.0 else 0.0
+                x0, x1, x2 = k * x0, k * x1, k * x2
         if self.tau_s > 0.0:
+            y = self._y
             if not self._started:
-                self._y[:] = x
+                y[0], y[1], y[2] = x0, x1, x2
                 self._started = True
             else:
-                self._y += (1.0 - math.exp(-dt / self.tau_s)) * (x - self._y)
-            return self._y.copy()
-        return x
+                a = 1.0 - math.exp(-dt / self.tau_s)
+                y[0] += a * (x0 - y[0])
+                y[1] += a * (x1 - y[1])
+                y[2] += a * (x2 - y[2])
+            return [y[0], y[1], y[2]]
+        return [x0, x1, x2]
 
 
 # ------------------------------------------------------------------------------------------------
@@ -421,7 +423,7 @@ class URRobot:
         t = float(r.getTimestamp())
         pose = r.getActualTCPPose()
         s.pose[:] = pose
-        s.T_base_tool0[:3, :3] = rotvec_to_matrix(pose[3:])
+        s.T_base_tool0[:3, :3] = _rotvec_rows(pose[3], pose[4], pose[5])
         s.T_base_tool0[:3, 3] = pose[:3]
         s.tcp_twist[:] = r.getActualTCPSpeed()
         s.wrench_base[:] = r.getActualTCPForce()
@@ -576,11 +578,23 @@ class _SigtermToStop:
             signal.signal(signal.SIGTERM, self._previous)
 
 
-def orientation_hold(R0: np.ndarray, state: URState, gain: float) -> np.ndarray:
-    """[rad/s] angular velocity that turns tool0 back to R0: w = gain * rotvec(R0 R^T) (in base)."""
+def orientation_hold(q0: Sequence[float], rotvec: Sequence[float], gain: float) -> tuple[float, float, float]:
+    """[rad/s] angular velocity (base) turning tool0 back to its start orientation q0 (w, x, y, z):
+    w = gain * rotvec(R0 R^T), R the orientation of the axis-angle `rotvec` [rad]. Plain floats."""
     if gain <= 0.0:
-        return np.zeros(3)
-    return gain * matrix_to_rotvec(R0 @ state.T_base_tool0[:3, :3].T)
+        return (0.0, 0.0, 0.0)
+    w1, x1, y1, z1 = q0
+    w2, x2, y2, z2 = quat_from_rotvec(rotvec)
+    x2, y2, z2 = -x2, -y2, -z2  # conjugate: R^T
+    w = w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2
+    x = w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2
+    y = w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2
+    z = w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2
+    if w < 0.0:  # the shorter way round
+        w, x, y, z = -w, -x, -y, -z
+    n = math.sqrt(x * x + y * y + z * z)
+    k = gain * (2.0 * math.atan2(n, w) / n if n > 1e-12 else 2.0)
+    return (k * x, k * y, k * z)
 
 
 def run_loop(robot: URRobot, tick: Tick, *, max_periods: int, zero: bool | None = None,
@@ -626,7 +640,7 @@ def run_loop(robot: URRobot, tick: Tick, *, max_periods: int, zero: bool | None 
                 info = zero_ft_sensor(robot)
                 events.append({"type": "phase", "name": "ft_zeroed", **info})
             robot.read_state(state)
-            R0 = state.T_base_tool0[:3, :3].copy()
+            q0 = quat_from_rotvec(state.pose[3:])
             events.append({"type": "phase", "name": "start", "t": state.t, "dry_run": robot.dry_run,
                            "rate_hz": robot.rate_hz, "pose": [float(v) for v in state.pose]})
             control = robot.control
@@ -653,7 +667,10 @@ def run_loop(robot: URRobot, tick: Tick, *, max_periods: int, zero: bool | None 
                     break
                 requested[:] = twist
                 if cfg.orientation_gain > 0.0:
-                    requested[3:] += orientation_hold(R0, state, cfg.orientation_gain)
+                    wx, wy, wz = orientation_hold(q0, state.pose[3:].tolist(), cfg.orientation_gain)
+                    requested[3] += wx
+                    requested[4] += wy
+                    requested[5] += wz
                 status = check(state, requested, dt, sent)
                 if status == "stop":
                     raise TrialStop("fault", {"type": "fault", "source": "safety", "fault": check.fault,
