@@ -1,0 +1,166 @@
+// rgc.SafetyLayer, rgc.SafetyParams, the status / fault enums and the pure safety functions
+// (include/rgc/safety.hpp, docs/safety.md).
+#include <pybind11/eigen.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include "expose.hpp"
+#include "py_arrays.hpp"
+#include "rgc/safety.hpp"
+
+namespace py = pybind11;
+
+RGC_EXPOSE(safety, 30) {
+  using namespace rgc;
+  using namespace rgc::bindings;
+
+  py::enum_<SafetyStatus>(m, "SafetyStatus", "Result of SafetyLayer.filter_input / filter_command")
+      .value("Ok", SafetyStatus::Ok, "passed unchanged")
+      .value("Limited", SafetyStatus::Limited, "a clamp or limit changed the value")
+      .value("Holding", SafetyStatus::Holding, "a stale or non-finite sample was replaced by the last valid one")
+      .value("ProtectiveStop", SafetyStatus::ProtectiveStop, "protective stop latched; the command is Stop");
+  py::enum_<SafetyFault>(m, "SafetyFault", "Why the protective stop latched")
+      .value("None_", SafetyFault::None)
+      .value("NonFiniteState", SafetyFault::NonFiniteState)
+      .value("NonFiniteForce", SafetyFault::NonFiniteForce)
+      .value("StaleSensor", SafetyFault::StaleSensor)
+      .value("OverForce", SafetyFault::OverForce)
+      .value("NonFiniteCommand", SafetyFault::NonFiniteCommand)
+      .value("RobotProtectiveStop", SafetyFault::RobotProtectiveStop)
+      .value("RobotEmergencyStop", SafetyFault::RobotEmergencyStop)
+      .value("External", SafetyFault::External);
+  py::enum_<SafetyLimit>(m, "SafetyLimit", py::arithmetic(), "Bit flags of SafetyLayer.limits")
+      .value("None_", kLimitNone)
+      .value("Force", kLimitForce)
+      .value("Torque", kLimitTorque)
+      .value("Speed", kLimitSpeed)
+      .value("Rate", kLimitRate)
+      .value("Workspace", kLimitWorkspace)
+      .value("AngularSpeed", kLimitAngularSpeed)
+      .value("AngularRate", kLimitAngularRate);
+  py::enum_<WatchdogVerdict>(m, "WatchdogVerdict")
+      .value("Fresh", WatchdogVerdict::Fresh)
+      .value("Stale", WatchdogVerdict::Stale)
+      .value("Expired", WatchdogVerdict::Expired);
+  py::enum_<HoldVerdict>(m, "HoldVerdict")
+      .value("Valid", HoldVerdict::Valid)
+      .value("Held", HoldVerdict::Held)
+      .value("Expired", HoldVerdict::Expired);
+
+  py::class_<WorkspaceBox>(m, "WorkspaceBox", "Axis-aligned box in base [m]")
+      .def(py::init<>())
+      .def(py::init([](const Eigen::Ref<const VecX>& lo, const Eigen::Ref<const VecX>& hi) {
+             WorkspaceBox b;
+             b.lower = to_vec3(lo, "lower");
+             b.upper = to_vec3(hi, "upper");
+             return b;
+           }),
+           py::arg("lower"), py::arg("upper"))
+      .def_property(
+          "lower", [](const WorkspaceBox& b) { return b.lower; },
+          [](WorkspaceBox& b, const Eigen::Ref<const VecX>& v) { b.lower = to_vec3(v, "lower"); }, "[m] lower corner")
+      .def_property(
+          "upper", [](const WorkspaceBox& b) { return b.upper; },
+          [](WorkspaceBox& b, const Eigen::Ref<const VecX>& v) { b.upper = to_vec3(v, "upper"); }, "[m] upper corner")
+      .def("contains", [](const WorkspaceBox& b, const Eigen::Ref<const VecX>& x) { return b.contains(to_vec3(x, "x", false)); });
+
+  py::class_<SafetyParams>(m, "SafetyParams", "Safety layer parameters (docs/safety.md); validate() raises rgc.ConfigError")
+      .def(py::init<>())
+      .def_readwrite("max_force", &SafetyParams::max_force, "[N] force magnitude clamp")
+      .def_readwrite("max_torque", &SafetyParams::max_torque, "[N m] torque magnitude clamp")
+      .def_readwrite("stop_force", &SafetyParams::stop_force, "[N] measured force that latches OverForce")
+      .def_readwrite("max_tcp_speed", &SafetyParams::max_tcp_speed, "[m/s] commanded TCP speed limit")
+      .def_readwrite("max_tcp_acceleration", &SafetyParams::max_tcp_acceleration, "[m/s^2] rate limit")
+      .def_readwrite("max_tcp_angular_speed", &SafetyParams::max_tcp_angular_speed, "[rad/s]")
+      .def_readwrite("max_tcp_angular_acceleration", &SafetyParams::max_tcp_angular_acceleration, "[rad/s^2]")
+      .def_readwrite("stop_acceleration", &SafetyParams::stop_acceleration, "[m/s^2] deceleration of the Stop command")
+      .def_readwrite("workspace", &SafetyParams::workspace, "WorkspaceBox [m] in base")
+      .def_readwrite("stale_stop_ticks", &SafetyParams::stale_stop_ticks, "ticks without a fresh sample -> stop")
+      .def_readwrite("force_hold_ticks", &SafetyParams::force_hold_ticks, "non-finite wrench ticks held before stop")
+      .def("validate", &SafetyParams::validate);
+
+  py::class_<SafetyEvent>(m, "SafetyEvent", "The fault that latched the protective stop")
+      .def_readonly("fault", &SafetyEvent::fault)
+      .def_readonly("t", &SafetyEvent::t, "[s] sample time when it latched")
+      .def_readonly("value", &SafetyEvent::value, "offending value (|F| [N], stale ticks, ...)");
+
+  py::class_<StaleSampleWatchdog>(m, "StaleSampleWatchdog", "Stale-sensor watchdog on the sample sequence number")
+      .def(py::init<int>(), py::arg("stop_after_ticks") = 5)
+      .def("update", &StaleSampleWatchdog::update, py::arg("sequence"))
+      .def("reset", &StaleSampleWatchdog::reset)
+      .def_property_readonly("stale_ticks", &StaleSampleWatchdog::stale_ticks);
+  py::class_<NonFiniteHold>(m, "NonFiniteHold", "Holds the last valid 6-vector over at most max_hold_ticks bad ones")
+      .def(py::init<int>(), py::arg("max_hold_ticks") = 2)
+      .def(
+          "update",
+          [](NonFiniteHold& h, const Eigen::Ref<const VecX>& v) {
+            Vec6 s = to_vec6(v, "sample", false);
+            const HoldVerdict verdict = h.update(s);
+            return py::make_tuple(verdict, s);
+          },
+          py::arg("sample"), "(verdict, sample to use)")
+      .def("reset", &NonFiniteHold::reset)
+      .def_property_readonly("held_ticks", &NonFiniteHold::held_ticks);
+
+  m.def("check_finite", [](const Eigen::Ref<const Eigen::MatrixXd>& a) { return check_finite(a); }, py::arg("a"),
+        "True if every entry is finite");
+  m.def(
+      "clamp_norm",
+      [](const Eigen::Ref<const VecX>& v, double max_norm) {
+        Vec3 x = to_vec3(v, "v");
+        const bool c = clamp_norm(x, max_norm);
+        return py::make_tuple(x, c);
+      },
+      py::arg("v"), py::arg("max_norm"), "(v scaled to |v| <= max_norm, clamped?)");
+  m.def(
+      "limit_rate",
+      [](const Eigen::Ref<const VecX>& v_prev, const Eigen::Ref<const VecX>& v, double max_rate, double dt) {
+        Vec3 x = to_vec3(v, "v");
+        const bool c = limit_rate(to_vec3(v_prev, "v_prev"), x, max_rate, dt);
+        return py::make_tuple(x, c);
+      },
+      py::arg("v_prev"), py::arg("v"), py::arg("max_rate"), py::arg("dt"), "(v with |v - v_prev| <= max_rate dt, limited?)");
+  m.def(
+      "workspace_clamp",
+      [](const Eigen::Ref<const VecX>& x, const Eigen::Ref<const VecX>& v, const WorkspaceBox& box, double dt,
+         double max_decel) {
+        Vec3 out = to_vec3(v, "v");
+        const bool c = workspace_clamp(to_vec3(x, "x"), out, box, dt, max_decel);
+        return py::make_tuple(out, c);
+      },
+      py::arg("x"), py::arg("v"), py::arg("box"), py::arg("dt"), py::arg("max_decel") = 0.0,
+      "(v with the outward components limited at the box faces, changed?)");
+
+  py::class_<SafetyLayer>(m, "SafetyLayer",
+                          "filter_input (before the controller) and filter_command (after it); never raises after "
+                          "construction; a protective stop stays latched until reset()")
+      .def(py::init<const SafetyParams&>(), py::arg("params") = SafetyParams())
+      .def(
+          "filter_input",
+          [](SafetyLayer& s, const RobotState& raw) {
+            RobotState out(raw.n_joints());
+            const SafetyStatus st = s.filter_input(raw, out);
+            return py::make_tuple(st, out);
+          },
+          py::arg("raw"), "(status, filtered RobotState)")
+      .def(
+          "filter_command",
+          [](SafetyLayer& s, const RobotState& state, const Eigen::Ref<const VecX>& v, double dt,
+             const Eigen::Ref<const VecX>& w) {
+            RobotCommand cmd;
+            const SafetyStatus st = s.filter_command(state, to_vec3(v, "v_cmd", false), to_vec3(w, "w_cmd", false), dt, cmd);
+            return py::make_tuple(st, cmd);
+          },
+          py::arg("state"), py::arg("v_cmd"), py::arg("dt"), py::arg("w_cmd") = Vec3::Zero().eval(),
+          "(status, RobotCommand) from the commanded tool0 velocity [m/s] and angular velocity [rad/s]")
+      .def("trigger_stop", &SafetyLayer::trigger_stop, py::arg("fault") = SafetyFault::External, py::arg("t") = 0.0,
+           py::arg("value") = 0.0)
+      .def("reset", &SafetyLayer::reset)
+      .def_property_readonly("stopped", &SafetyLayer::stopped)
+      .def_property_readonly("fault", &SafetyLayer::fault)
+      .def_property_readonly("event", &SafetyLayer::event)
+      .def_property_readonly("fault_count", &SafetyLayer::fault_count)
+      .def_property_readonly("limits", &SafetyLayer::limits, "bit set of SafetyLimit of the last tick")
+      .def_property_readonly("last_command_twist", &SafetyLayer::last_command_twist)
+      .def_property_readonly("params", &SafetyLayer::params);
+}

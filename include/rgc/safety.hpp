@@ -1,0 +1,240 @@
+#pragma once
+/// \file safety.hpp
+/// The safety layer between the robot and the controller (docs/safety.md).
+///
+/// Small pure functions (`check_finite`, `clamp_norm`, `limit_rate`, `workspace_clamp`) and two
+/// small state machines (`StaleSampleWatchdog`, `NonFiniteHold`), composed by `SafetyLayer` in a
+/// fixed order: `filter_input` on each measurement before the controller, `filter_command` on the
+/// controller's commanded TCP velocity after it. Nothing here throws, allocates, locks or reads a
+/// clock after construction; a non-finite command is never produced, and a protective stop stays
+/// latched until `SafetyLayer::reset()`.
+#include <cstdint>
+
+#include "rgc/robot_interface.hpp"
+#include "rgc/types.hpp"
+
+namespace rgc {
+
+// ------------------------------------------------------------------------------------------------
+// Pure functions
+// ------------------------------------------------------------------------------------------------
+
+/// True if every coefficient of `m` is finite (no NaN, no Inf).
+template <typename Derived>
+inline bool check_finite(const Eigen::MatrixBase<Derived>& m) noexcept {
+  return m.allFinite();
+}
+/// True if the kinematic part of a state (t, q, qd, T_base_tool0, tcp_twist) is finite.
+/// The wrench is checked separately (a bad F/T sample is held, a bad pose is not).
+bool check_finite_kinematics(const RobotState& s) noexcept;
+
+/// Scale `v` down (direction kept) so that |v| <= max_norm. Returns true if it was scaled.
+/// \pre max_norm >= 0 and v finite.
+bool clamp_norm(Vec3& v, double max_norm) noexcept;
+
+/// Rate limit: move `v` towards its requested value from `v_prev` by at most max_rate * dt
+/// (norm of the change; direction of the change kept). Returns true if limited.
+/// \pre max_rate >= 0, dt > 0, inputs finite. Units: v [m/s], max_rate [m/s^2], dt [s]
+/// (or rad/s, rad/s^2 for the angular part).
+bool limit_rate(const Vec3& v_prev, Vec3& v, double max_rate, double dt) noexcept;
+
+/// An axis-aligned box in `base` [m].
+struct WorkspaceBox {
+  Vec3 lower = Vec3(-0.85, -0.85, -0.10);  ///< [m] lower corner in base
+  Vec3 upper = Vec3(0.85, 0.85, 0.95);     ///< [m] upper corner in base
+  /// True if x lies inside the box (faces included).
+  bool contains(const Vec3& x) const noexcept {
+    return (x.array() >= lower.array()).all() && (x.array() <= upper.array()).all();
+  }
+};
+
+/// Limit each outward velocity component of `v` at TCP position `x` so the TCP neither leaves the
+/// box within one step nor approaches a face faster than it can still brake at `max_decel`:
+/// outward speed on an axis <= min((d / dt), sqrt(2 max_decel d)) with d >= 0 the distance to the
+/// face (0 when on or beyond it: no outward motion at all). Inward motion is never limited.
+/// Returns true if any component was reduced. max_decel <= 0 or Inf disables the braking term.
+/// \pre dt > 0, inputs finite.
+bool workspace_clamp(const Vec3& x, Vec3& v, const WorkspaceBox& box, double dt, double max_decel) noexcept;
+
+// ------------------------------------------------------------------------------------------------
+// Small state machines
+// ------------------------------------------------------------------------------------------------
+
+/// Verdict of `StaleSampleWatchdog::update`.
+enum class WatchdogVerdict : std::uint8_t {
+  Fresh = 0,    ///< the sequence number moved on: a new sample
+  Stale = 1,    ///< no new sample this tick, but fewer than `stop_after_ticks` in a row: hold
+  Expired = 2,  ///< `stop_after_ticks` ticks in a row without a new sample: stop
+};
+
+/// Stale-sensor watchdog on the sample sequence number.
+class StaleSampleWatchdog {
+ public:
+  /// \param stop_after_ticks consecutive ticks without a fresh sample that expire it (>= 1).
+  explicit StaleSampleWatchdog(int stop_after_ticks = 5) noexcept : stop_after_(stop_after_ticks) {}
+  /// Feed this tick's sequence number. The very first call is always Fresh.
+  WatchdogVerdict update(std::uint64_t sequence) noexcept;
+  /// Forget the stale count (keeps the last sequence number).
+  void reset() noexcept { stale_ = 0; }
+  /// Consecutive ticks without a fresh sample so far.
+  int stale_ticks() const noexcept { return stale_; }
+
+ private:
+  int stop_after_;
+  int stale_ = 0;
+  bool seen_ = false;
+  std::uint64_t last_ = 0;
+};
+
+/// Verdict of `NonFiniteHold::update`.
+enum class HoldVerdict : std::uint8_t {
+  Valid = 0,    ///< the sample is finite; it becomes the last valid one
+  Held = 1,     ///< non-finite; replaced by the last valid sample
+  Expired = 2,  ///< non-finite for more than `max_hold_ticks` in a row, or no valid sample yet
+};
+
+/// Holds the last valid 6-vector sample (a wrench) across at most `max_hold_ticks` non-finite ones.
+class NonFiniteHold {
+ public:
+  /// \param max_hold_ticks non-finite samples in a row that may be replaced (>= 0).
+  explicit NonFiniteHold(int max_hold_ticks = 2) noexcept : max_hold_(max_hold_ticks) {}
+  /// Check `sample`; on Held it is overwritten with the last valid sample; on Expired it is
+  /// overwritten with the last valid sample if there is one, else with zeros.
+  HoldVerdict update(Vec6& sample) noexcept;
+  /// Forget the last valid sample and the count.
+  void reset() noexcept {
+    held_ = 0;
+    have_ = false;
+    last_.setZero();
+  }
+  /// Non-finite samples in a row so far.
+  int held_ticks() const noexcept { return held_; }
+
+ private:
+  int max_hold_;
+  int held_ = 0;
+  bool have_ = false;
+  Vec6 last_ = Vec6::Zero();
+};
+
+// ------------------------------------------------------------------------------------------------
+// The composed layer
+// ------------------------------------------------------------------------------------------------
+
+/// Result of one `filter_input` / `filter_command` call (Python: `rgc.SafetyStatus`).
+enum class SafetyStatus : std::uint8_t {
+  Ok = 0,              ///< passed unchanged
+  Limited = 1,         ///< a clamp or limit changed the value (see `SafetyLayer::limits()`)
+  Holding = 2,         ///< a stale or non-finite sample was replaced by the last valid one
+  ProtectiveStop = 3,  ///< protective stop latched (see `SafetyLayer::fault()`); command = Stop
+};
+
+/// Why the protective stop latched (Python: `rgc.SafetyFault`).
+enum class SafetyFault : std::uint8_t {
+  None = 0,
+  NonFiniteState = 1,       ///< NaN/Inf in t, q, qd, pose or twist
+  NonFiniteForce = 2,       ///< NaN/Inf wrench for more than `force_hold_ticks` ticks in a row
+  StaleSensor = 3,          ///< no fresh sample for `stale_stop_ticks` ticks in a row
+  OverForce = 4,            ///< |F| > `stop_force`
+  NonFiniteCommand = 5,     ///< the controller produced a NaN/Inf velocity (or dt invalid)
+  RobotProtectiveStop = 6,  ///< the robot reported its own protective stop
+  RobotEmergencyStop = 7,   ///< the robot reported an emergency stop
+  External = 8,             ///< `SafetyLayer::trigger_stop()` (loop overruns, operator, ...)
+};
+
+/// Bit flags of the limits that acted during the last tick (`SafetyLayer::limits()`).
+enum SafetyLimit : std::uint32_t {
+  kLimitNone = 0,
+  kLimitForce = 1u << 0,      ///< force magnitude clamped to max_force
+  kLimitTorque = 1u << 1,     ///< torque magnitude clamped to max_torque
+  kLimitSpeed = 1u << 2,      ///< TCP speed clamped to max_tcp_speed
+  kLimitRate = 1u << 3,       ///< TCP acceleration limited to max_tcp_acceleration
+  kLimitWorkspace = 1u << 4,  ///< outward velocity reduced at the workspace box
+  kLimitAngularSpeed = 1u << 5,  ///< angular speed clamped
+  kLimitAngularRate = 1u << 6,   ///< angular acceleration limited
+};
+
+/// One fault that latched the protective stop (for the events file).
+struct SafetyEvent {
+  SafetyFault fault = SafetyFault::None;
+  double t = 0.0;      ///< [s] time stamp of the sample (RobotState::t) when it latched
+  double value = 0.0;  ///< the offending value where there is one (|F| [N], stale ticks, ...)
+};
+
+/// Parameters of the safety layer. Units in the names' comments; ranges checked by `validate()`.
+struct SafetyParams {
+  double max_force = 60.0;          ///< [N] |F| passed on to the controller is clamped to this
+  double max_torque = 10.0;         ///< [N m] |torque| passed on is clamped to this
+  double stop_force = 150.0;        ///< [N] measured |F| above this latches OverForce (> max_force)
+  double max_tcp_speed = 0.25;      ///< [m/s] commanded TCP speed limit
+  double max_tcp_acceleration = 2.5;      ///< [m/s^2] rate limit of the commanded linear velocity
+  double max_tcp_angular_speed = 0.5;     ///< [rad/s] commanded angular speed limit
+  double max_tcp_angular_acceleration = 5.0;  ///< [rad/s^2] rate limit of the angular velocity
+  double stop_acceleration = 2.5;   ///< [m/s^2] deceleration sent with the Stop command
+  WorkspaceBox workspace;           ///< [m] box the TCP must stay in (base frame)
+  int stale_stop_ticks = 5;         ///< ticks in a row without a fresh sample -> protective stop
+  int force_hold_ticks = 2;         ///< non-finite wrench ticks held before the protective stop
+
+  /// \throws ConfigError naming the field and the value when a parameter is out of range.
+  void validate() const;
+};
+
+/// The composed safety layer. One per control loop; not thread-safe (the loop thread owns it).
+class SafetyLayer {
+ public:
+  /// \throws ConfigError (via SafetyParams::validate).
+  explicit SafetyLayer(const SafetyParams& params = SafetyParams());
+
+  /// Per tick, before the controller: watchdog, finite checks, hold, over-force stop and force
+  /// clamp on `raw`; writes what the controller may use into `filtered` (never non-finite).
+  /// Order: latched? -> robot stop flags -> watchdog -> check_finite(kinematics) -> wrench hold
+  /// -> over-force -> clamp_norm(force, torque) -> check_finite(output).
+  SafetyStatus filter_input(const RobotState& raw, RobotState& filtered) noexcept;
+
+  /// Per tick, after the controller: the commanded tool0 linear velocity `v_cmd` [m/s] and angular
+  /// velocity `w_cmd` [rad/s] (base frame) become a SpeedL command, or Stop when latched.
+  /// `state` is this tick's filtered state (its TCP position feeds the workspace clamp); dt [s].
+  /// Order: latched? -> check_finite(inputs) -> clamp_norm(speed) -> limit_rate ->
+  /// workspace_clamp -> check_finite(output).
+  SafetyStatus filter_command(const RobotState& state, const Vec3& v_cmd, const Vec3& w_cmd, double dt,
+                              RobotCommand& command) noexcept;
+
+  /// Latch a protective stop from outside (fault `External`, or the given fault).
+  void trigger_stop(SafetyFault fault = SafetyFault::External, double t = 0.0, double value = 0.0) noexcept;
+  /// Clear the latch, the hold and watchdog counts, and the rate limiter's memory (the next command
+  /// ramps from rest). The next input must be valid on its own.
+  void reset() noexcept;
+
+  /// True while the protective stop is latched.
+  bool stopped() const noexcept { return stopped_; }
+  /// The fault that latched the stop (None when not stopped).
+  SafetyFault fault() const noexcept { return event_.fault; }
+  /// The latching event (fault, time, value).
+  const SafetyEvent& event() const noexcept { return event_; }
+  /// Number of times the stop has latched since construction (a new event each time).
+  std::uint64_t fault_count() const noexcept { return fault_count_; }
+  /// Bit set of `SafetyLimit` that acted in the last filter_input + filter_command.
+  std::uint32_t limits() const noexcept { return limits_input_ | limits_command_; }
+  /// The last command velocity sent [m/s; rad/s] (the rate limiter's memory).
+  const Vec6& last_command_twist() const noexcept { return last_twist_; }
+  const SafetyParams& params() const noexcept { return params_; }
+
+ private:
+  void latch(SafetyFault fault, double t, double value) noexcept;
+  SafetyParams params_;
+  StaleSampleWatchdog watchdog_;
+  NonFiniteHold hold_;
+  RobotState last_valid_;
+  bool have_valid_ = false;
+  bool stopped_ = false;
+  SafetyEvent event_;
+  std::uint64_t fault_count_ = 0;
+  std::uint32_t limits_input_ = 0, limits_command_ = 0;
+  Vec6 last_twist_ = Vec6::Zero();
+};
+
+/// Name of a status / fault ("Ok", "StaleSensor", ...), for logs and the events file.
+const char* to_string(SafetyStatus s) noexcept;
+const char* to_string(SafetyFault f) noexcept;
+
+}  // namespace rgc
