@@ -1,0 +1,204 @@
+// rgc.SimulatedLearner, rgc.LearnerParams and their helpers (include/rgc/sim/learner.hpp).
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include <pybind11/eigen.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include "expose.hpp"
+#include "rgc/error.hpp"
+#include "rgc/sim/learner.hpp"
+
+namespace py = pybind11;
+
+namespace {
+
+// The fields of LearnerParams, in declaration order (rgc.sim.population uses these names).
+const std::vector<std::string>& learner_param_fields() {
+  static const std::vector<std::string> f = {
+      "bias_m", "tempo", "drift_sd_m", "drift_tau_s", "stiffness_compliant_N_per_m", "stiffness_stiff_N_per_m",
+      "damping_compliant_Ns_per_m", "damping_stiff_Ns_per_m", "yield_tau_s", "yield_speed_mps", "voluntary_tau_s",
+      "voluntary_force_N", "forget_tau_s", "reaction_delay_s", "verbal_gain", "verbal_residual", "force_max_N",
+      "tremor_rms_N", "tremor_freq_hz", "tremor_damping"};
+  return f;
+}
+
+rgc::Vec3 to_vec3(const Eigen::Ref<const rgc::VecX>& v, const char* what) {
+  if (v.size() != 3) throw rgc::InvalidArgument(std::string(what) + " must have 3 entries, got " + std::to_string(v.size()));
+  return v;
+}
+
+}  // namespace
+
+RGC_EXPOSE(learner, 30) {
+  using rgc::LearnerParams;
+  using rgc::SimulatedLearner;
+
+  py::class_<LearnerParams> params(m, "LearnerParams",
+                                   "Per-participant parameters of the simulated learner (docs/learner.md). "
+                                   "Defaults are the population means.");
+  params.def(py::init<>())
+      .def_property(
+          "bias_m", [](const LearnerParams& p) { return rgc::Vec3(p.bias_m); },
+          [](LearnerParams& p, const Eigen::Ref<const rgc::VecX>& v) { p.bias_m = to_vec3(v, "bias_m"); },
+          "[m] constant offset of the remembered path (3,), base frame")
+      .def_readwrite("tempo", &LearnerParams::tempo, "[-] time scaling of the remembered path (> 1 faster)")
+      .def_readwrite("drift_sd_m", &LearnerParams::drift_sd_m, "[m] stationary sd of the OU drift per axis")
+      .def_readwrite("drift_tau_s", &LearnerParams::drift_tau_s, "[s] correlation time of the OU drift")
+      .def_readwrite("stiffness_compliant_N_per_m", &LearnerParams::stiffness_compliant_N_per_m, "[N/m] K at P = 1")
+      .def_readwrite("stiffness_stiff_N_per_m", &LearnerParams::stiffness_stiff_N_per_m, "[N/m] K at P = 0")
+      .def_readwrite("damping_compliant_Ns_per_m", &LearnerParams::damping_compliant_Ns_per_m, "[N s/m] D at P = 1")
+      .def_readwrite("damping_stiff_Ns_per_m", &LearnerParams::damping_stiff_Ns_per_m, "[N s/m] D at P = 0")
+      .def_readwrite("yield_tau_s", &LearnerParams::yield_tau_s, "[s] how fast a compliant arm accepts a push")
+      .def_readwrite("yield_speed_mps", &LearnerParams::yield_speed_mps,
+                     "[m/s] below this intended speed it yields along its path too")
+      .def_readwrite("voluntary_tau_s", &LearnerParams::voluntary_tau_s,
+                     "[s] how fast its intention follows its own verbal push")
+      .def_readwrite("voluntary_force_N", &LearnerParams::voluntary_force_N,
+                     "[N] verbal force at which that following is half on")
+      .def_readwrite("forget_tau_s", &LearnerParams::forget_tau_s, "[s] re-planned offsets fade back to memory")
+      .def_readwrite("reaction_delay_s", &LearnerParams::reaction_delay_s,
+                     "[s] from the end of an utterance to acting on it")
+      .def_readwrite("verbal_gain", &LearnerParams::verbal_gain, "[-] scale of its reading when V = 1")
+      .def_readwrite("verbal_residual", &LearnerParams::verbal_residual, "[-] fraction still acted on when V = 0")
+      .def_readwrite("force_max_N", &LearnerParams::force_max_N, "[N] largest force magnitude it applies")
+      .def_readwrite("tremor_rms_N", &LearnerParams::tremor_rms_N, "[N] RMS per axis of physiological tremor")
+      .def_readwrite("tremor_freq_hz", &LearnerParams::tremor_freq_hz, "[Hz] tremor centre frequency")
+      .def_readwrite("tremor_damping", &LearnerParams::tremor_damping, "[-] damping ratio of the tremor resonance")
+      .def("validate", &LearnerParams::validate, "Raise rgc.ConfigError naming the first bad field.")
+      .def_property_readonly_static(
+          "FIELDS", [](const py::object&) { return learner_param_fields(); }, "names of all fields, in order")
+      .def(
+          "to_dict",
+          [](const py::object& self) {
+            py::dict d;
+            for (const auto& f : learner_param_fields()) d[py::str(f)] = self.attr(f.c_str());
+            return d;
+          },
+          "All fields as a dict (bias_m as a 3-element numpy array).")
+      .def("__repr__", [](const LearnerParams& p) {
+        return "LearnerParams(tempo=" + std::to_string(p.tempo) + ", K=" + std::to_string(p.stiffness_stiff_N_per_m) +
+               "/" + std::to_string(p.stiffness_compliant_N_per_m) + " N/m, delay=" + std::to_string(p.reaction_delay_s) +
+               " s, ...)";
+      });
+
+  py::enum_<rgc::HearStatus>(m, "HearStatus", "Result of SimulatedLearner.hear")
+      .value("Accepted", rgc::HearStatus::Accepted)
+      .value("AcceptedTruncated", rgc::HearStatus::AcceptedTruncated)
+      .value("Invalid", rgc::HearStatus::Invalid);
+
+  py::class_<rgc::LearnerOutput>(m, "LearnerOutput", "What one SimulatedLearner.step produced")
+      .def_property_readonly("F_h", [](const rgc::LearnerOutput& o) { return rgc::Vec3(o.F_h); },
+                             "[N] force it applies to the robot at the TCP, base frame")
+      .def_property_readonly("x_intent", [](const rgc::LearnerOutput& o) { return rgc::Vec3(o.x_intent); }, "[m]")
+      .def_property_readonly("xd_intent", [](const rgc::LearnerOutput& o) { return rgc::Vec3(o.xd_intent); }, "[m/s]")
+      .def_property_readonly("x_memory", [](const rgc::LearnerOutput& o) { return rgc::Vec3(o.x_memory); }, "[m]")
+      .def_property_readonly("F_verbal", [](const rgc::LearnerOutput& o) { return rgc::Vec3(o.F_verbal); }, "[N]")
+      .def_property_readonly("F_tremor", [](const rgc::LearnerOutput& o) { return rgc::Vec3(o.F_tremor); }, "[N]")
+      .def_readonly("stiffness_N_per_m", &rgc::LearnerOutput::stiffness_N_per_m)
+      .def_readonly("damping_Ns_per_m", &rgc::LearnerOutput::damping_Ns_per_m)
+      .def_readonly("t_s", &rgc::LearnerOutput::t_s)
+      .def_readonly("repetition", &rgc::LearnerOutput::repetition)
+      .def_readonly("outward", &rgc::LearnerOutput::outward)
+      .def_readonly("done", &rgc::LearnerOutput::done)
+      .def_readonly("saturated", &rgc::LearnerOutput::saturated)
+      .def_readonly("input_valid", &rgc::LearnerOutput::input_valid);
+
+  py::class_<SimulatedLearner>(
+      m, "SimulatedLearner",
+      "A simulated participant (docs/learner.md). Inputs: TCP position/velocity, the interaction force it feels "
+      "(F_h: human on robot, base frame; the robot pushes the hand with -F_h) and what it hears with its own "
+      "reading of it. Output: the force F_h [N] it applies to the TCP.")
+      .def(py::init([](const LearnerParams& p, double P, double V, const std::vector<double>& path_t,
+                       const Eigen::MatrixXd& path_x, int repetitions, std::uint64_t seed, int utterance_capacity,
+                       int samples_per_utterance) {
+             if (path_x.cols() != 3) {
+               throw rgc::InvalidArgument("path_x must be K x 3 positions [m], got " + std::to_string(path_x.rows()) +
+                                          " x " + std::to_string(path_x.cols()));
+             }
+             rgc::MemoryPath path;
+             path.t_s = path_t;
+             path.position_m = path_x;
+             path.repetitions = repetitions;
+             rgc::LearnerCapacity cap;
+             cap.utterances = utterance_capacity;
+             cap.samples_per_utterance = samples_per_utterance;
+             return new SimulatedLearner(p, P, V, path, seed, cap);
+           }),
+           py::arg("params"), py::arg("P"), py::arg("V"), py::arg("path_t"), py::arg("path_x"),
+           py::arg("repetitions") = 3, py::arg("seed") = 0, py::arg("utterance_capacity") = 16,
+           py::arg("samples_per_utterance") = 2048,
+           "params: LearnerParams; P, V in [0, 1]; path_t (K,) [s] and path_x (K, 3) [m]: one forward pass of "
+           "the remembered exercise, done out and back `repetitions` times; seed of drift and tremor.")
+      .def(
+          "hear",
+          [](SimulatedLearner& l, double onset, double duration, const std::string& text, const Eigen::MatrixXd& profile,
+             double dt) {
+            if (profile.cols() != 3) {
+              throw rgc::InvalidArgument("profile must be N x 3 [N], got " + std::to_string(profile.rows()) + " x " +
+                                         std::to_string(profile.cols()));
+            }
+            const Eigen::Matrix<double, Eigen::Dynamic, 3> prof = profile;
+            const rgc::HearStatus s = l.hear(onset, duration, text, prof, dt);
+            if (s == rgc::HearStatus::Invalid) {
+              throw rgc::InvalidArgument("hear: invalid utterance (onset=" + std::to_string(onset) +
+                                         ", duration=" + std::to_string(duration) + ", dt=" + std::to_string(dt) +
+                                         ", profile " + std::to_string(profile.rows()) +
+                                         " rows): needs finite values, duration >= 0, dt > 0, >= 1 row");
+            }
+            return s;
+          },
+          py::arg("onset"), py::arg("duration"), py::arg("text"), py::arg("profile"), py::arg("dt"),
+          "It hears `text` spoken at `onset` [s] for `duration` [s] and reads it as `profile` (N x 3 [N], "
+          "sample i at i*dt [s] after it starts acting, which is onset + duration + reaction_delay_s).")
+      .def(
+          "step",
+          [](SimulatedLearner& l, double dt, const Eigen::Ref<const rgc::VecX>& x, const Eigen::Ref<const rgc::VecX>& xd,
+             const py::object& F_h) {
+            const rgc::Vec3 xx = to_vec3(x, "x"), vv = to_vec3(xd, "xd");
+            rgc::Vec3 f = rgc::Vec3::Zero();
+            if (!F_h.is_none()) f = to_vec3(F_h.cast<rgc::VecX>(), "F_h");
+            return rgc::Vec3(l.step(dt, xx, vv, f).F_h);
+          },
+          py::arg("dt"), py::arg("x"), py::arg("xd"), py::arg("F_h") = py::none(),
+          "One tick of dt [s] from TCP position x [m], velocity xd [m/s] and the interaction force it felt "
+          "F_h [N] (human on robot; None = zero). Returns the force [N] it applies to the TCP (3,).")
+      .def_property_readonly("output", &SimulatedLearner::output, py::return_value_policy::copy,
+                             "LearnerOutput of the last step")
+      .def_property_readonly("params", &SimulatedLearner::params, py::return_value_policy::copy)
+      .def_property_readonly("P", &SimulatedLearner::P)
+      .def_property_readonly("V", &SimulatedLearner::V)
+      .def_property_readonly("time", &SimulatedLearner::time, "[s] time of the next step")
+      .def_property_readonly("verbal_gain_effective", &SimulatedLearner::verbal_gain_effective)
+      .def_property_readonly("exercise_duration", &SimulatedLearner::exercise_duration,
+                             "[s] 2 R S / tempo: its remembered exercise at its own tempo")
+      .def_property_readonly("overwritten", &SimulatedLearner::overwritten,
+                             "utterances overwritten because the ring was full")
+      .def(
+          "memory_at",
+          [](const SimulatedLearner& l, double t) {
+            rgc::Vec3 p, v;
+            l.memory_at(t, p, v);
+            return py::make_tuple(p, v);
+          },
+          py::arg("t"), "(position [m], velocity [m/s]) of the remembered path at trial time t, no bias/drift")
+      .def(
+          "heard",
+          [](const SimulatedLearner& l) {
+            py::list out;
+            for (const auto& h : l.heard()) {
+              py::dict d;
+              d["onset"] = h.onset_s;
+              d["duration"] = h.duration_s;
+              d["act_start"] = h.act_start_s;
+              d["dt"] = h.dt_s;
+              d["samples"] = h.samples;
+              d["text"] = std::string(h.text);
+              out.append(d);
+            }
+            return out;
+          },
+          "The utterances held in its ring, oldest first (dicts: onset, duration, act_start, dt, samples, text).");
+}
