@@ -1,0 +1,201 @@
+"""The population the simulated participants are drawn from (docs/learner.md, "Population").
+
+Each field of :class:`rgc.LearnerParams` has a distribution in :data:`DEFAULT_POPULATION`; a study
+config overrides any of them with a dict of the same shape (``{"tempo": {"sigma": 0.2}}`` changes one
+number, a dict with ``"dist"`` replaces the whole entry). Every draw is truncated to the entry's
+``[low, high]`` by rejection, so sampled values always lie in the documented ranges.
+
+Randomness: ``numpy.random.SeedSequence(seed)`` spawns one child per participant; each child spawns
+three: the parameter draws, the learner's own noise seed (drift, tremor) and the seed of its reading
+of language (the phrase-to-force model's ``rng``). Participant i therefore does not change when n
+grows, and the same (n, seed, population) gives the same participants.
+"""
+from __future__ import annotations
+
+import copy
+import math
+from typing import Any
+
+import numpy as np
+
+from .. import _core
+from .._core import ConfigError
+
+#: Distribution kinds and the keys each one takes.
+_KINDS: dict[str, tuple[str, ...]] = {
+    "fixed": ("value",),
+    "normal": ("mean", "sd", "low", "high"),
+    "lognormal": ("median", "sigma", "low", "high"),
+    "uniform": ("low", "high"),
+}
+
+#: The default population. Reasons for every value: docs/learner.md. ``bias_m`` is drawn per axis.
+DEFAULT_POPULATION: dict[str, dict[str, Any]] = {
+    "bias_m": {"dist": "normal", "mean": 0.0, "sd": 0.015, "low": -0.04, "high": 0.04},
+    "tempo": {"dist": "lognormal", "median": 1.0, "sigma": 0.15, "low": 0.7, "high": 1.4},
+    "drift_sd_m": {"dist": "lognormal", "median": 0.008, "sigma": 0.3, "low": 0.003, "high": 0.02},
+    "drift_tau_s": {"dist": "lognormal", "median": 3.0, "sigma": 0.3, "low": 1.5, "high": 6.0},
+    "stiffness_compliant_N_per_m": {"dist": "lognormal", "median": 150.0, "sigma": 0.3, "low": 80.0, "high": 300.0},
+    "stiffness_stiff_N_per_m": {"dist": "lognormal", "median": 700.0, "sigma": 0.3, "low": 350.0, "high": 1400.0},
+    "damping_compliant_Ns_per_m": {"dist": "lognormal", "median": 8.0, "sigma": 0.3, "low": 4.0, "high": 12.0},
+    "damping_stiff_Ns_per_m": {"dist": "lognormal", "median": 25.0, "sigma": 0.3, "low": 13.0, "high": 50.0},
+    "yield_tau_s": {"dist": "lognormal", "median": 0.5, "sigma": 0.3, "low": 0.25, "high": 1.0},
+    "yield_speed_mps": {"dist": "fixed", "value": 0.02},
+    "voluntary_tau_s": {"dist": "fixed", "value": 0.1},
+    "voluntary_force_N": {"dist": "fixed", "value": 0.5},
+    "forget_tau_s": {"dist": "lognormal", "median": 5.0, "sigma": 0.3, "low": 2.5, "high": 10.0},
+    "reaction_delay_s": {"dist": "lognormal", "median": 0.4, "sigma": 0.25, "low": 0.2, "high": 0.8},
+    "verbal_gain": {"dist": "lognormal", "median": 1.0, "sigma": 0.25, "low": 0.5, "high": 2.0},
+    "verbal_residual": {"dist": "uniform", "low": 0.0, "high": 0.2},
+    "force_max_N": {"dist": "normal", "mean": 30.0, "sd": 5.0, "low": 20.0, "high": 40.0},
+    "tremor_rms_N": {"dist": "lognormal", "median": 0.15, "sigma": 0.3, "low": 0.07, "high": 0.3},
+    "tremor_freq_hz": {"dist": "normal", "mean": 10.0, "sd": 1.0, "low": 8.0, "high": 12.0},
+    "tremor_damping": {"dist": "fixed", "value": 0.3},
+}
+
+#: Keys of a participant dict that are not LearnerParams fields.
+META_KEYS = ("participant", "seed", "reading_seed")
+
+_MAX_REJECTIONS = 10000
+
+
+def _check_entry(field: str, entry: dict[str, Any]) -> dict[str, float | str]:
+    where = f"population.{field}"
+    if not isinstance(entry, dict):
+        raise ConfigError(f"{where}: must be a table/dict, got {type(entry).__name__}")
+    kind = entry.get("dist")
+    if kind not in _KINDS:
+        raise ConfigError(f"{where}.dist = {kind!r}: must be one of {sorted(_KINDS)}")
+    out: dict[str, float | str] = {"dist": kind}
+    for key, value in entry.items():
+        if key == "dist":
+            continue
+        if key not in _KINDS[kind]:
+            raise ConfigError(f"{where}.{key}: unknown key for dist={kind!r} (allowed: {', '.join(_KINDS[kind])})")
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            raise ConfigError(f"{where}.{key} = {value!r}: must be a number") from None
+        if not math.isfinite(v):
+            raise ConfigError(f"{where}.{key} = {value!r}: must be finite")
+        out[key] = v
+    for key in _KINDS[kind]:
+        if key not in out:
+            raise ConfigError(f"{where}.{key}: missing (dist={kind!r} needs {', '.join(_KINDS[kind])})")
+    if kind != "fixed" and not out["low"] <= out["high"]:
+        raise ConfigError(f"{where}: low = {out['low']} must be <= high = {out['high']}")
+    if kind == "normal" and out["sd"] < 0:
+        raise ConfigError(f"{where}.sd = {out['sd']}: must be >= 0")
+    if kind == "lognormal":
+        if out["median"] <= 0:
+            raise ConfigError(f"{where}.median = {out['median']}: must be > 0")
+        if out["sigma"] < 0:
+            raise ConfigError(f"{where}.sigma = {out['sigma']}: must be >= 0")
+    if kind in ("normal", "lognormal"):
+        centre = out["mean"] if kind == "normal" else out["median"]
+        if not out["low"] <= centre <= out["high"]:
+            raise ConfigError(f"{where}: centre {centre} lies outside [low, high] = [{out['low']}, {out['high']}]")
+    return out
+
+
+def resolve_population(population: dict[str, Any] | None = None) -> dict[str, dict[str, float | str]]:
+    """The default population with `population`'s overrides applied and checked.
+
+    An override entry without ``"dist"`` updates the keys it names; one with ``"dist"`` replaces the
+    entry. Unknown fields or keys and bad values raise :class:`rgc.ConfigError` naming them.
+    """
+    merged = copy.deepcopy(DEFAULT_POPULATION)
+    if population is not None:
+        if not isinstance(population, dict):
+            raise ConfigError(f"population: must be a table/dict, got {type(population).__name__}")
+        for field, entry in population.items():
+            if field not in DEFAULT_POPULATION:
+                raise ConfigError(f"population.{field}: unknown parameter (known: {', '.join(DEFAULT_POPULATION)})")
+            if not isinstance(entry, dict):
+                raise ConfigError(f"population.{field}: must be a table/dict, got {type(entry).__name__}")
+            if "dist" in entry:
+                merged[field] = dict(entry)
+            else:
+                merged[field].update(entry)
+    return {field: _check_entry(field, entry) for field, entry in merged.items()}
+
+
+def _draw(rng: np.random.Generator, field: str, e: dict[str, Any]) -> float:
+    kind = e["dist"]
+    if kind == "fixed":
+        return float(e["value"])
+    for _ in range(_MAX_REJECTIONS):
+        if kind == "normal":
+            v = rng.normal(e["mean"], e["sd"])
+        elif kind == "lognormal":
+            v = float(np.exp(rng.normal(math.log(e["median"]), e["sigma"])))
+        else:
+            v = rng.uniform(e["low"], e["high"])
+        if e["low"] <= v <= e["high"]:
+            return float(v)
+    raise ConfigError(f"population.{field}: [low, high] holds almost none of the distribution's mass")
+
+
+def sample_participants(n: int, seed: int, population: dict[str, Any] | None = None) -> list[dict[str, Any]]:
+    """Draw `n` simulated participants.
+
+    Returns one dict per participant: every LearnerParams field (``bias_m`` as a list of 3 floats
+    [m]), plus ``participant`` (index), ``seed`` (uint64 seed of its own noise: drift and tremor) and
+    ``reading_seed`` (uint64 seed of its reading of language). The result is validated through
+    :func:`learner_params`. Reproducible for equal (n, seed, population); participant i is the same
+    for any n > i.
+    """
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+        raise ConfigError(f"n = {n!r}: must be a non-negative integer")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ConfigError(f"seed = {seed!r}: must be a non-negative integer")
+    pop = resolve_population(population)
+    out = []
+    for i, child in enumerate(np.random.SeedSequence(int(seed)).spawn(int(n))):
+        s_params, s_noise, s_reading = child.spawn(3)
+        rng = np.random.default_rng(s_params)
+        d: dict[str, Any] = {"participant": i}
+        for field in _core.LearnerParams.FIELDS:
+            if field == "bias_m":
+                d[field] = [_draw(rng, field, pop[field]) for _ in range(3)]
+            else:
+                d[field] = _draw(rng, field, pop[field])
+        d["seed"] = int(s_noise.generate_state(1, np.uint64)[0])
+        d["reading_seed"] = int(s_reading.generate_state(1, np.uint64)[0])
+        learner_params(d)  # a population whose draws violate LearnerParams' own rules is a config error
+        out.append(d)
+    return out
+
+
+def learner_params(participant: dict[str, Any]) -> _core.LearnerParams:
+    """Build and validate :class:`rgc.LearnerParams` from a participant dict (or any dict of fields).
+
+    Keys in :data:`META_KEYS` are ignored; any other unknown key raises :class:`rgc.ConfigError`.
+    """
+    p = _core.LearnerParams()
+    fields = set(_core.LearnerParams.FIELDS)
+    for key, value in participant.items():
+        if key in META_KEYS:
+            continue
+        if key not in fields:
+            raise ConfigError(f"participant.{key}: unknown learner parameter")
+        try:
+            setattr(p, key, value)
+        except (TypeError, ValueError) as err:
+            raise ConfigError(f"participant.{key} = {value!r}: {err}") from None
+    p.validate()
+    return p
+
+
+def trial_seeds(participant: dict[str, Any], *trial_key: int) -> tuple[int, np.random.Generator]:
+    """Per-trial randomness of one participant: (seed of its noise for this trial, its reading rng).
+
+    `trial_key` is any tuple of non-negative integers naming the trial (e.g. condition index, P, V,
+    repeat); different keys give independent streams, the same key the same ones.
+    """
+    key = [int(k) for k in trial_key]
+    if any(k < 0 for k in key):
+        raise ConfigError(f"trial_key = {trial_key!r}: must be non-negative integers")
+    noise = np.random.SeedSequence([int(participant["seed"]), *key])
+    reading = np.random.SeedSequence([int(participant["reading_seed"]), *key])
+    return int(noise.generate_state(1, np.uint64)[0]), np.random.default_rng(reading)
