@@ -1,35 +1,16 @@
 // Tests of the simulated learner (include/rgc/sim/learner.hpp, docs/learner.md).
 #include <gtest/gtest.h>
 
-#include <atomic>
 #include <cmath>
-#include <cstdlib>
 #include <fstream>
 #include <functional>
-#include <new>
 #include <sstream>
 #include <string>
 #include <vector>
 
 #include "rgc/error.hpp"
+#include "support/alloc_counter.hpp"
 #include "rgc/sim/learner.hpp"
-
-// ---- counting operator new: proves that step() and hear() allocate nothing
-static std::atomic<long> g_allocations{0};
-void* operator new(std::size_t n) {
-  ++g_allocations;
-  if (void* p = std::malloc(n ? n : 1)) return p;
-  throw std::bad_alloc();
-}
-void* operator new[](std::size_t n) {
-  ++g_allocations;
-  if (void* p = std::malloc(n ? n : 1)) return p;
-  throw std::bad_alloc();
-}
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete[](void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
 
 namespace {
 
@@ -295,14 +276,16 @@ TEST(SimulatedLearner, StepAndHearAllocateNothing) {
   Eigen::Matrix<double, Eigen::Dynamic, 3> prof = Eigen::Matrix<double, Eigen::Dynamic, 3>::Constant(300, 3, 1.0);
   const std::string text = "gently back and up";
   Admittance r{Vec3(path.position_m.row(0).transpose())};
-  const long before = g_allocations.load();
+  rgc::test::AllocationCounter count;
   for (int k = 0; k < 5000; ++k) {
     if (k % 400 == 0) l.hear(l.time(), 0.5, text, prof, 0.01);  // also overwrites and truncates
     r.F = l.step(kDt, r.x, r.v, r.F).F_h;
     r.step(r.F, kDt);
   }
-  const long after = g_allocations.load();
-  EXPECT_EQ(after - before, 0);
+  EXPECT_EQ(count.allocations(), 0u);
+  rgc::test::AllocationCounter control;  // the counter does see allocations: heard() makes a vector
+  EXPECT_EQ(l.heard().size(), 4u);
+  EXPECT_GT(control.allocations(), 0u);
   EXPECT_GT(l.overwritten(), 0);
   EXPECT_EQ(l.hear(0.0, 0.1, text, prof, 0.01), rgc::HearStatus::AcceptedTruncated);
 }
