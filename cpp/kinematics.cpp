@@ -6,8 +6,6 @@
 
 #include <Eigen/Eigenvalues>
 #include <kdl/chainfksolverpos_recursive.hpp>
-#include <kdl/chainjnttojacsolver.hpp>
-#include <kdl/jacobian.hpp>
 #include <kdl/jntarray.hpp>
 
 #include "rgc/error.hpp"
@@ -58,15 +56,16 @@ void RobotModel::check_q(const Eigen::Ref<const VecX>& q, const char* what) cons
 struct KinematicsWorkspace::Impl {
   std::shared_ptr<const KDL::Chain> chain;  // keeps the solvers' chain alive
   KDL::ChainFkSolverPos_recursive fk;
-  KDL::ChainJntToJacSolver jac;
   KDL::JntArray q;
   KDL::Frame frame;
-  KDL::Jacobian J_kdl;
   Jacobian6X J;
   VecX dq;
+  Mat4 T;
+  Eigen::Matrix<double, 3, Eigen::Dynamic> axes, origins;  // joint axes and origins in base
+  std::vector<char> prismatic;
   explicit Impl(const std::shared_ptr<const KDL::Chain>& c)
-      : chain(c), fk(*c), jac(*c), q(c->getNrOfJoints()), J_kdl(c->getNrOfJoints()),
-        J(6, c->getNrOfJoints()), dq(c->getNrOfJoints()) {}
+      : chain(c), fk(*c), q(c->getNrOfJoints()), J(6, c->getNrOfJoints()), dq(c->getNrOfJoints()),
+        axes(3, c->getNrOfJoints()), origins(3, c->getNrOfJoints()), prismatic(c->getNrOfJoints(), 0) {}
 };
 
 KinematicsWorkspace::KinematicsWorkspace(const RobotModel& model, DlsSettings dls)
@@ -91,10 +90,51 @@ void KinematicsWorkspace::fk_into(const Eigen::Ref<const VecX>& q, Mat4& T) noex
   T.row(3) << 0.0, 0.0, 0.0, 1.0;
 }
 
+void KinematicsWorkspace::fk_jacobian_into(const Eigen::Ref<const VecX>& q, Mat4& T, Jacobian6X& J) noexcept {
+  // One pass over the segments: the frame of each joint in base gives its axis z_j and origin p_j;
+  // column j of J is [z_j x (p_tip - p_j); z_j] (revolute) or [z_j; 0] (prismatic), the same
+  // geometric Jacobian KDL's ChainJntToJacSolver computes, at the tip origin, in base.
+  const KDL::Chain& chain = *impl_->chain;
+  KDL::Frame F = KDL::Frame::Identity();
+  int j = 0;
+  for (unsigned int i = 0; i < chain.getNrOfSegments(); ++i) {
+    const KDL::Segment& seg = chain.getSegment(i);
+    const KDL::Joint& joint = seg.getJoint();
+    if (joint.getType() == KDL::Joint::None) {
+      F = F * seg.pose(0.0);
+      continue;
+    }
+    const KDL::Vector axis = F.M * joint.JointAxis();
+    const KDL::Vector origin = F * joint.JointOrigin();
+    for (int r = 0; r < 3; ++r) {
+      impl_->axes(r, j) = axis(r);
+      impl_->origins(r, j) = origin(r);
+    }
+    impl_->prismatic[j] = (joint.getType() == KDL::Joint::TransAxis || joint.getType() == KDL::Joint::TransX ||
+                           joint.getType() == KDL::Joint::TransY || joint.getType() == KDL::Joint::TransZ);
+    F = F * seg.pose(q[j]);
+    ++j;
+  }
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) T(r, c) = F.M(r, c);
+    T(r, 3) = F.p(r);
+  }
+  T.row(3) << 0.0, 0.0, 0.0, 1.0;
+  const Vec3 p_tip = T.block<3, 1>(0, 3);
+  for (int c = 0; c < J.cols(); ++c) {
+    const Vec3 z = impl_->axes.col(c);
+    if (impl_->prismatic[c]) {
+      J.block<3, 1>(0, c) = z;
+      J.block<3, 1>(3, c).setZero();
+    } else {
+      J.block<3, 1>(0, c) = z.cross(p_tip - impl_->origins.col(c));
+      J.block<3, 1>(3, c) = z;
+    }
+  }
+}
+
 void KinematicsWorkspace::jacobian_into(const Eigen::Ref<const VecX>& q, Jacobian6X& J) noexcept {
-  impl_->q.data = q;
-  impl_->jac.JntToJac(impl_->q, impl_->J_kdl);
-  J = impl_->J_kdl.data;  // same size as the preallocated J: no allocation
+  fk_jacobian_into(q, impl_->T, J);
 }
 
 double KinematicsWorkspace::ik_velocity_into(const Eigen::Ref<const VecX>& q, const Vec6& twist,
@@ -102,16 +142,28 @@ double KinematicsWorkspace::ik_velocity_into(const Eigen::Ref<const VecX>& q, co
   jacobian_into(q, impl_->J);
   const Jacobian6X& J = impl_->J;
   const Mat6 A = J * J.transpose();
-  // Smallest singular value of J = sqrt of the smallest eigenvalue of J J^T (6x6, fixed size).
-  Eigen::SelfAdjointEigenSolver<Mat6> eig(A, Eigen::EigenvaluesOnly);
-  const double sigma_min = std::sqrt(std::max(0.0, eig.eigenvalues()(0)));
-  if (sigma_min_out != nullptr) *sigma_min_out = sigma_min;
-  double lambda2 = 0.0;
-  if (sigma_min < dls_.singular_region) {
-    const double r = sigma_min / dls_.singular_region;
-    lambda2 = dls_.lambda_max * dls_.lambda_max * (1.0 - r * r);
+  // Damping needs sigma_min(J) only when it may be below singular_region. A cheap lower bound
+  // first: lambda_min(A) >= 1 / trace(A^-1) (the trace sums 1/lambda_i). If the bound already
+  // clears singular_region^2, no damping is needed and the exact eigenvalue is not computed.
+  const double eps2 = dls_.singular_region * dls_.singular_region;
+  Eigen::LDLT<Mat6> ldlt(A);
+  double lambda_min_lower = 0.0;
+  if (ldlt.info() == Eigen::Success && ldlt.isPositive()) {
+    const double trace_inv = ldlt.solve(Mat6::Identity()).trace();
+    if (trace_inv > 0.0 && std::isfinite(trace_inv)) lambda_min_lower = 1.0 / trace_inv;
   }
-  const Vec6 y = (A + lambda2 * Mat6::Identity()).ldlt().solve(twist);
+  double lambda2 = 0.0;
+  if (lambda_min_lower < eps2 || sigma_min_out != nullptr) {
+    // Smallest singular value of J = sqrt of the smallest eigenvalue of J J^T (6x6, fixed size).
+    Eigen::SelfAdjointEigenSolver<Mat6> eig(A, Eigen::EigenvaluesOnly);
+    const double sigma_min = std::sqrt(std::max(0.0, eig.eigenvalues()(0)));
+    if (sigma_min_out != nullptr) *sigma_min_out = sigma_min;
+    if (sigma_min < dls_.singular_region) {
+      const double r = sigma_min / dls_.singular_region;
+      lambda2 = dls_.lambda_max * dls_.lambda_max * (1.0 - r * r);
+    }
+  }
+  const Vec6 y = lambda2 > 0.0 ? Vec6((A + lambda2 * Mat6::Identity()).ldlt().solve(twist)) : Vec6(ldlt.solve(twist));
   qdot.noalias() = J.transpose() * y;
   // Uniform scaling keeps the direction of joint motion (and so of the TCP motion).
   double worst = 1.0;

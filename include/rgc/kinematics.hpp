@@ -79,10 +79,13 @@ class KinematicsWorkspace {
   /// Geometric Jacobian (6 x n): rows vx, vy, vz, wx, wy, wz of the tip, expressed in `base`,
   /// reference point at the tip origin. \pre as fk_into.
   void jacobian_into(const Eigen::Ref<const VecX>& q, Jacobian6X& J) noexcept;
+  /// FK and Jacobian together in one pass over the chain (cheaper than both calls). \pre as fk_into.
+  void fk_jacobian_into(const Eigen::Ref<const VecX>& q, Mat4& T_base_tip, Jacobian6X& J) noexcept;
   /// Joint velocities for a tip twist [v (m/s); w (rad/s)] in `base` by damped least squares,
   /// then scaled uniformly (direction kept) so that |qdot_i| <= velocity_limits_i.
   /// Returns the applied scale factor in (0, 1] (1 when no limit was hit).
-  /// \param sigma_min_out, if non-null, receives the smallest singular value of J.
+  /// \param sigma_min_out, if non-null, receives the smallest singular value of J (computed only
+  /// when asked for, or when the cheap bound of docs/kinematics.md cannot rule out damping).
   double ik_velocity_into(const Eigen::Ref<const VecX>& q, const Vec6& twist_base,
                           Eigen::Ref<VecX> qdot, double* sigma_min_out = nullptr) noexcept;
   /// Position IK by damped Newton iterations from `q_seed`; converged when the position error is
