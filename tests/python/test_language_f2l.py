@@ -214,3 +214,31 @@ def test_uninformative_corpus_gives_chance_level_adverbs():
     shuffled = [replace(t, adverb=a) for t, a in zip(trials, labels)]
     ev = evaluate_leave_participants_out(shuffled, folds=2)
     assert ev.adverb_accuracy < 0.2 and ev.direction_accuracy >= 0.95
+
+
+@pytest.mark.parametrize("e0, expected", [
+    ([0.0, -0.05, -0.05], "down-right"), ([0.06, 0.0, 0.0], "forward"), ([0.0, 0.04, 0.04], "left-up"),
+    ([-0.03, 0.0, 0.03], "backward-up"),
+])
+def test_controller_rollout_is_described_by_the_error_direction(f2l, e0, expected):
+    # Eq. (39) over a 4 s horizon in 256 steps, the error decaying as the learner follows:
+    # e(tau) = e0 exp(-tau / tc), U_v = (K_v e + B_v de/dtau) / (1 + A_v), gains of the paper.
+    K_v, B_v, A_v, tc = 5.64, 4.78, 0.5, 1.0
+    tau = np.arange(256) * 4.0 / 256
+    e = np.outer(np.exp(-tau / tc), e0)
+    U_v = (K_v * e + B_v * (-e / tc)) / (1 + A_v)
+    u = f2l.describe(U_v * 20.0, 4.0 / 256)  # force_scale-like gain into the corpus's force range
+    assert u.direction == expected and u.category == "instructional"
+    scaled = ForceToLanguage(f2l.direction_centroids, f2l.adverb_means, f2l.adverb_keys,
+                             f2l.within_cov, force_scale=20.0)
+    assert scaled.describe(U_v, 4.0 / 256) == u
+
+
+def test_zero_delay_reading_for_a_listener_with_its_own_delay():
+    params = {"reaction_delay_s": 0.0, "reaction_delay_person_sd_s": 0.0, "reaction_delay_trial_sd_s": 0.0}
+    l2f = LanguageToForce(params)
+    prof = l2f.profile("push up quickly", 0.01, np.random.default_rng(0))
+    assert abs(prof[2, 2]) > 0.5          # pushing within 20 ms of the start
+    assert np.all(np.abs(LanguageToForce().profile("push up quickly", 0.01)[:29]) == 0)  # default: 0.3 s delay
+    with pytest.raises(rgc.ConfigError, match="reaction_delay"):
+        LanguageToForce({"reaction_delay": 0.0})

@@ -93,7 +93,7 @@ class PersonTraits:
         return PersonTraits(
             strength=float(np.exp(rng.normal(0.0, params.strength_person_sd))),
             tempo=float(np.exp(rng.normal(0.0, params.tempo_person_sd))),
-            reaction_delay_s=float(max(0.05, rng.normal(params.reaction_delay_s,
+            reaction_delay_s=float(max(0.0, rng.normal(params.reaction_delay_s,
                                                          params.reaction_delay_person_sd_s))),
             R_bias=_small_rotation(rng, np.deg2rad(params.direction_person_sd_deg)),
         )
