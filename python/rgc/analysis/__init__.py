@@ -1,0 +1,189 @@
+"""rgc.analysis: metrics, statistics, tables, figures and the report of a study folder.
+
+``analyze(DIR)`` reads every finished trial under ``DIR/trials/`` and writes ``metrics.csv``,
+``tables.md``, ``tables.csv``, ``hypotheses.json``, ``figures/*.png`` and ``report.html``.
+``report(DIR)`` rebuilds ``report.html`` (and the tables) from ``metrics.csv`` and the figures
+already there. docs/study.md says how to read each output.
+"""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import json
+import math
+import os
+from typing import Any, Callable, Mapping
+
+import pandas as pd
+
+import rgc
+
+from . import figures as _figures
+from . import hypotheses as _hyp
+from . import report as _report
+from . import stats as _stats
+from . import tables as _tables
+from .io import read_events, read_telemetry_columns, read_trial_info, write_json_atomic
+from .metrics import EXTRA_METRICS, METRICS, default_classifier, n_rows, trial_metrics
+
+METRIC_COLUMNS = ["participant", "condition", "P", "V", "trial", "metric", "value"]
+
+
+def _study_config(out_dir: str) -> dict:
+    from rgc.study import config as study_config
+
+    path = os.path.join(out_dir, "config.toml")
+    if not os.path.isdir(out_dir):
+        raise rgc.ConfigError(f"{out_dir}: no such folder")
+    if not os.path.exists(path):
+        raise rgc.ConfigError(f"{out_dir}: not a study folder (no config.toml)")
+    return study_config.resolve(study_config.read_toml(path), validate_components=False)
+
+
+def finished_trials(out_dir: str) -> list[tuple[str, dict]]:
+    """(trial folder, trial.json) of every finished trial under DIR/trials, sorted by id."""
+    root = os.path.join(out_dir, "trials")
+    if not os.path.isdir(root):
+        return []
+    out = []
+    for name in sorted(os.listdir(root)):
+        d = os.path.join(root, name)
+        info = read_trial_info(d)
+        if info is not None and info.get("status") == "finished":
+            out.append((d, info))
+    return out
+
+
+def collect_metrics(out_dir: str, cfg: Mapping[str, Any], progress: Callable[[int, int], None] | None = None,
+                    keep: set[tuple[str, str, int, int, int]] | None = None):
+    """metrics.csv rows of every finished trial, and the (telemetry, events) of the trials in ``keep``.
+
+    ``keep`` holds (participant, condition, P, V, trial) keys whose data the timelines need.
+    """
+    rule = cfg["analysis"]["ratio_when_no_encouraging"]
+    classify = default_classifier()
+    trials = finished_trials(out_dir)
+    rows, kept = [], {}
+    for i, (d, info) in enumerate(trials):
+        tel, events = read_telemetry_columns(d), read_events(d)
+        m = trial_metrics(tel, events, float(info["duration"]), bool(info["completed"]),
+                          ratio_rule=rule, classify=classify)
+        key = (info["participant"], info["condition"], int(info["P"]), int(info["V"]), int(info["trial"]))
+        for name in METRICS + EXTRA_METRICS:
+            rows.append((*key, name, m[name]))
+        if keep is not None and key in keep:
+            kept[key] = (tel, events)
+        if progress:
+            progress(i + 1, len(trials))
+    return pd.DataFrame(rows, columns=METRIC_COLUMNS), kept
+
+
+def _timeline_keys(cfg: Mapping[str, Any]) -> set:
+    from rgc.study import protocol
+
+    pid = protocol.participant_id(cfg["analysis"]["timeline_participant"])
+    from rgc.study.config import study_conditions
+
+    return {(pid, c, P, V, 0) for c in study_conditions(cfg) for P, V in protocol.condition_cells(cfg, c)}
+
+
+def _summary(metrics: pd.DataFrame) -> dict:
+    done = metrics[metrics["metric"] == "completed"]
+    return {"trials": int(len(done)), "completed": int((done["value"] == 1).sum()),
+            "incomplete": int((done["value"] == 0).sum()),
+            "participants": int(metrics["participant"].nunique()),
+            "conditions": [c for c in ("verbal_only", "physical_only", "baseline", "adaptive",
+                                       "adaptive_oracle", "adaptive_fixed")
+                           if c in set(metrics["condition"])]}
+
+
+def _write_tables(out_dir: str, metrics: pd.DataFrame, cfg: Mapping[str, Any]):
+    pv = _stats.CellIndex(_stats.participant_values(metrics))
+    rows = _tables.build(pv, cfg)
+    rows.to_csv(os.path.join(out_dir, "tables.csv"), index=False)
+    with open(os.path.join(out_dir, "tables.md"), "w", encoding="utf-8") as f:
+        f.write(_tables.to_markdown(rows))
+    hyps = _hyp.evaluate(pv, cfg)
+    write_json_atomic(os.path.join(out_dir, "hypotheses.json"), _json_clean(hyps))
+    return pv, rows, hyps
+
+
+def _json_clean(o: Any) -> Any:
+    if isinstance(o, float) and not math.isfinite(o):
+        return None
+    if isinstance(o, dict):
+        return {k: _json_clean(v) for k, v in o.items()}
+    if isinstance(o, list):
+        return [_json_clean(v) for v in o]
+    return o
+
+
+def _existing_figures(fig_dir: str) -> tuple[list[str], list[str]]:
+    if not os.path.isdir(fig_dir):
+        return [], []
+    names = sorted(os.listdir(fig_dir))
+    order = ["study1_modalities.png", "study2_controllers.png", "guidance_patterns.png"]
+    summary = [os.path.join(fig_dir, n) for n in order if n in names]
+    timelines = [os.path.join(fig_dir, n) for n in names if n.startswith("timeline_") and n.endswith(".png")]
+    return summary, timelines
+
+
+def analyze(out_dir: str, progress: Callable[[int, int], None] | None = None,
+            jobs: int | None = None) -> dict:
+    """Recompute metrics, statistics, tables, figures and the report of a study folder.
+
+    ``jobs`` worker processes render the trial timelines (default: one per core; 1 = in this
+    process).
+    """
+    out_dir = os.fspath(out_dir)
+    cfg = _study_config(out_dir)
+    keys = _timeline_keys(cfg)
+    metrics, kept = collect_metrics(out_dir, cfg, progress, keep=keys)
+    if metrics.empty:
+        raise rgc.ConfigError(f"{out_dir}: no finished trials under trials/")
+    metrics.to_csv(os.path.join(out_dir, "metrics.csv"), index=False)
+    pv, rows, hyps = _write_tables(out_dir, metrics, cfg)
+    fig_dir = os.path.join(out_dir, "figures")
+    os.makedirs(fig_dir, exist_ok=True)
+    for name in os.listdir(fig_dir):  # figures of an earlier analysis may name cells no longer there
+        if name.endswith(".png"):
+            os.remove(os.path.join(fig_dir, name))
+    jobs = max(1, os.cpu_count() or 1) if jobs is None else max(1, jobs)
+    tasks = [(tel, events, f"{c}, P={P}, V={V} ({pid}, trial {k})",
+              os.path.join(fig_dir, f"timeline_{c}_P{P}V{V}.png"))
+             for (pid, c, P, V, k), (tel, events) in sorted(kept.items(), key=lambda kv: kv[0]) if n_rows(tel)]
+    if jobs > 1 and len(tasks) > 1:
+        # Rendering is most of the analysis time: the timelines go to worker processes while this
+        # one draws the summary figures.
+        with cf.ProcessPoolExecutor(max_workers=min(jobs, len(tasks))) as pool:
+            futures = [pool.submit(_figures.timeline, *t) for t in tasks]
+            summary_figs = _figures.summary_figures(pv, fig_dir)
+            timelines = [f.result() for f in futures]
+    else:
+        summary_figs = _figures.summary_figures(pv, fig_dir)
+        timelines = [_figures.timeline(*t) for t in tasks]
+    summary = _summary(metrics)
+    path = _report.build(out_dir, rows, hyps, summary_figs, timelines, _hyp.ablation_notes(pv), summary)
+    return {"metrics": metrics, "tables": rows, "hypotheses": hyps, "report": path, "summary": summary}
+
+
+def report(out_dir: str) -> str:
+    """Rebuild report.html (and tables, hypotheses) from DIR/metrics.csv and DIR/figures."""
+    out_dir = os.fspath(out_dir)
+    cfg = _study_config(out_dir)
+    mpath = os.path.join(out_dir, "metrics.csv")
+    if not os.path.exists(mpath):
+        raise rgc.ConfigError(f"{out_dir}: no metrics.csv; run `rgc-study analyze {out_dir}` first")
+    metrics = pd.read_csv(mpath)
+    missing = [c for c in METRIC_COLUMNS if c not in metrics.columns]
+    if missing:
+        raise rgc.ConfigError(f"{mpath}: missing column(s) {', '.join(missing)}")
+    pv, rows, hyps = _write_tables(out_dir, metrics, cfg)
+    summary_figs, timelines = _existing_figures(os.path.join(out_dir, "figures"))
+    return _report.build(out_dir, rows, hyps, summary_figs, timelines, _hyp.ablation_notes(pv),
+                         _summary(metrics))
+
+
+def load_hypotheses(out_dir: str) -> list[dict]:
+    """hypotheses.json of an analysed study folder."""
+    with open(os.path.join(out_dir, "hypotheses.json"), encoding="utf-8") as f:
+        return json.load(f)

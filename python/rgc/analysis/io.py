@@ -1,0 +1,96 @@
+"""Reading a trial folder: ``telemetry.arrows``, ``events.jsonl``, ``trial.json``.
+
+The simulator appends Arrow IPC record batches to ``telemetry.arrows`` and lines to
+``events.jsonl`` while a trial runs, so a folder left by a killed trial is read up to its last
+complete batch / line.
+"""
+from __future__ import annotations
+
+import json
+import os
+from typing import Any
+
+import pandas as pd
+import pyarrow as pa
+import pyarrow.ipc as ipc
+
+TELEMETRY_FILE = "telemetry.arrows"
+EVENTS_FILE = "events.jsonl"
+TRIAL_FILE = "trial.json"
+
+
+def read_telemetry(trial_dir: str | os.PathLike) -> pd.DataFrame:
+    """The telemetry of a trial as a DataFrame (complete record batches only)."""
+    return read_telemetry_table(trial_dir).to_pandas()
+
+
+def read_telemetry_columns(trial_dir: str | os.PathLike) -> dict:
+    """The telemetry as a dict column name -> numpy array (faster than a DataFrame)."""
+    table = read_telemetry_table(trial_dir)
+    return {name: table.column(name).to_numpy() for name in table.column_names}
+
+
+def read_telemetry_table(trial_dir: str | os.PathLike) -> pa.Table:
+    """The telemetry of a trial as an Arrow table (complete record batches only)."""
+    path = os.path.join(os.fspath(trial_dir), TELEMETRY_FILE)
+    batches = []
+    with pa.OSFile(path, "rb") as f:
+        try:
+            reader = ipc.open_stream(f)
+        except pa.ArrowInvalid:
+            return pa.table({})
+        while True:
+            try:
+                batches.append(reader.read_next_batch())
+            except StopIteration:
+                break
+            except (pa.ArrowInvalid, OSError):
+                break  # a batch cut short by a killed writer
+        schema = reader.schema
+    return pa.Table.from_batches(batches, schema=schema)
+
+
+def read_events(trial_dir: str | os.PathLike) -> list[dict[str, Any]]:
+    """The events of a trial (complete JSON lines only; a missing file means no events)."""
+    path = os.path.join(os.fspath(trial_dir), EVENTS_FILE)
+    if not os.path.exists(path):
+        return []
+    events = []
+    with open(path, encoding="utf-8") as f:
+        for line in f:
+            line = line.strip()
+            if not line:
+                continue
+            try:
+                events.append(json.loads(line))
+            except json.JSONDecodeError:
+                break  # the last line of a killed trial may be cut short
+    return events
+
+
+def read_trial_info(trial_dir: str | os.PathLike) -> dict[str, Any] | None:
+    """``trial.json`` of a trial, or None when it is missing or unreadable."""
+    path = os.path.join(os.fspath(trial_dir), TRIAL_FILE)
+    try:
+        with open(path, encoding="utf-8") as f:
+            return json.load(f)
+    except (OSError, json.JSONDecodeError):
+        return None
+
+
+def write_json_atomic(path: str | os.PathLike, obj: Any) -> None:
+    """Write JSON through a temporary file and a rename, so readers never see half a file."""
+    path = os.fspath(path)
+    tmp = path + ".tmp"
+    with open(tmp, "w", encoding="utf-8") as f:
+        json.dump(obj, f, indent=2, sort_keys=True, default=_json_default)
+        f.write("\n")
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def _json_default(o: Any) -> Any:
+    if hasattr(o, "tolist"):
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")

@@ -1,0 +1,115 @@
+"""report.html: one self-contained page (figures embedded as base64) with every table and figure
+and each hypothesis of DESIGN.md marked supported or not, with its test."""
+from __future__ import annotations
+
+import base64
+import datetime as _dt
+import json
+import math
+import os
+from html import escape
+from typing import Any, Mapping
+
+import pandas as pd
+
+from . import tables as _tables
+
+CSS = """
+body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}
+table{border-collapse:collapse;font-size:13px;margin:0.5em 0 1.5em}
+th,td{border:1px solid #ccc;padding:3px 6px;text-align:right}
+th{background:#f3f3f3} td:first-child,th:first-child{text-align:left}
+.supported{color:#1a7f37;font-weight:bold} .not{color:#b42318;font-weight:bold}
+.partly{color:#9a6700;font-weight:bold} .untested{color:#666;font-weight:bold}
+img{max-width:100%;border:1px solid #eee;margin:0.3em 0}
+pre{background:#f6f8fa;padding:0.6em;font-size:12px;overflow-x:auto}
+.small{font-size:12px;color:#555}
+"""
+
+VERDICT_CLASS = {"supported": "supported", "not supported": "not", "partly supported": "partly",
+                 "not tested": "untested"}
+
+
+def _img(path: str) -> str:
+    with open(path, "rb") as f:
+        data = base64.b64encode(f.read()).decode("ascii")
+    return f'<img alt="{escape(os.path.basename(path))}" src="data:image/png;base64,{data}">'
+
+
+def _fmt(x: Any) -> str:
+    if isinstance(x, float):
+        return "–" if not math.isfinite(x) else f"{x:.3g}"
+    return str(x)
+
+
+def hypotheses_html(hyps: list[Mapping[str, Any]]) -> str:
+    """The hypotheses section."""
+    out = []
+    for h in hyps:
+        cls = VERDICT_CLASS.get(h["verdict"], "untested")
+        out.append(f'<h3>{escape(h["id"])}: {escape(h["statement"])} '
+                   f'<span class="{cls}">{escape(h["verdict"].upper())}</span></h3>')
+        out.append("<table><thead><tr><th>Test (two-tailed, α = 0.05)</th><th>Numbers</th>"
+                   "<th>effect</th><th>p</th><th>n</th><th>Result</th></tr></thead><tbody>")
+        for p in h["parts"]:
+            res = "supported" if p["supported"] else ("not supported" if p["tested"] else "not tested")
+            out.append(f"<tr><td>{escape(p['test'])}</td><td>{escape(p['detail'])}</td>"
+                       f"<td>{_fmt(p['effect'])}</td><td>{_fmt(p['p'])}</td><td>{p['n']}</td>"
+                       f'<td class="{VERDICT_CLASS.get(res, "untested")}">{res}</td></tr>')
+        out.append("</tbody></table>")
+        if h.get("note"):
+            out.append(f'<p class="small">{escape(h["note"])}</p>')
+    return "\n".join(out)
+
+
+def build(out_dir: str, table_rows: pd.DataFrame, hyps: list[Mapping[str, Any]], figures: list[str],
+          timelines: list[str], ablation_notes: list[str], summary: Mapping[str, Any]) -> str:
+    """Write DIR/report.html and return its path."""
+    manifest = {}
+    mpath = os.path.join(out_dir, "manifest.json")
+    if os.path.exists(mpath):
+        with open(mpath, encoding="utf-8") as f:
+            manifest = json.load(f)
+    config_text = ""
+    cpath = os.path.join(out_dir, "config.toml")
+    if os.path.exists(cpath):
+        with open(cpath, encoding="utf-8") as f:
+            config_text = f.read()
+    verdicts = ", ".join(f"{h['id']} {h['verdict']}" for h in hyps)
+    html = [
+        "<!DOCTYPE html><html><head><meta charset='utf-8'><title>rgc study report</title>",
+        f"<style>{CSS}</style></head><body>",
+        "<h1>rgc study report</h1>",
+        f"<p class='small'>Generated {escape(_dt.datetime.now(_dt.timezone.utc).strftime('%Y-%m-%d %H:%M UTC'))} "
+        f"from <code>{escape(os.path.abspath(out_dir))}</code>.</p>",
+        "<h2>Summary</h2>",
+        f"<p>{summary.get('trials', 0)} trials read ({summary.get('completed', 0)} completed the exercise, "
+        f"{summary.get('incomplete', 0)} stopped at the time limit), "
+        f"{summary.get('participants', 0)} simulated participants, conditions "
+        f"{escape(', '.join(summary.get('conditions', [])))}. Hypotheses: {escape(verdicts)}.</p>",
+        "<p class='small'>Simulated participants, not people: the results come out of the learner model "
+        "(docs/learner.md) and the controller; they are reported whichever way they come out.</p>",
+        "<h2>Hypotheses (DESIGN.md, “What the simulation must show”)</h2>",
+        hypotheses_html(hyps),
+        "<h2>Ablations</h2>",
+        "<ul>" + "".join(f"<li>{escape(n)}</li>" for n in ablation_notes) + "</ul>"
+        if ablation_notes else "<p>No ablation conditions in this study.</p>",
+        "<h2>Tables</h2>",
+        "<p class='small'>Mean ± 95% CI (t-based) across participants; change = (B − A)/A; "
+        "p = two-tailed paired t-test; * p&lt;0.05, ** p&lt;0.01, *** p&lt;0.001. "
+        "Median force is the robot's ‖U_p‖; the ratio rule is in docs/study.md.</p>",
+        _tables.to_html(table_rows),
+        "<h2>Figures</h2>",
+    ]
+    html += [_img(p) for p in figures]
+    html.append("<h2>Trial timelines (one trial per cell)</h2>")
+    html += [_img(p) for p in timelines]
+    html += ["<h2>Run</h2>", f"<pre>{escape(json.dumps(manifest, indent=2))}</pre>",
+             "<h2>Resolved configuration</h2>", f"<pre>{escape(config_text)}</pre>",
+             "</body></html>"]
+    path = os.path.join(out_dir, "report.html")
+    tmp = path + ".tmp"
+    with open(tmp, "w", encoding="utf-8") as f:
+        f.write("\n".join(html))
+    os.replace(tmp, path)
+    return path

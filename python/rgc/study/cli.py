@@ -1,0 +1,285 @@
+"""``rgc-study run | trial | analyze | report | bench``.
+
+Hooks for other areas:
+
+* ``trial``'s options come from :func:`build_trial_parser`. Callables in ``TRIAL_ARGUMENT_HOOKS``
+  (``hook(parser)``) add options to it, and when ``rgc.robots`` is importable and has
+  ``add_trial_arguments(parser)`` it is called too (the hardware options ``--robot``,
+  ``--robot-ip``, ``--dry-run``). At run time, when ``rgc.robots`` has ``trial_function(args)``
+  and it returns a callable (same signature as ``rgc.sim.run_trial``), the trial runs through it
+  instead of the simulator; returning None keeps the simulator.
+* ``bench`` runs every area of :data:`rgc.bench.AREAS` that is installed with short settings: an
+  area module may define ``QUICK = {"option": value}`` (its argparse dests); otherwise the generic
+  ``QUICK_DEFAULTS`` below are applied to the dests the area has.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import math
+import os
+import sys
+import time
+from typing import Any, Callable
+
+import rgc
+from rgc.cli import UsageError
+
+from . import config as study_config
+
+TRIAL_ARGUMENT_HOOKS: list[Callable[[argparse.ArgumentParser], None]] = []
+
+#: Short settings for ``rgc-study bench`` when an area does not define QUICK (applied by dest name).
+QUICK_DEFAULTS = {"calls": 5000, "ticks": 5000, "iterations": 1000, "repeats": 3, "trials": 1,
+                  "duration_s": 2.0, "seconds": 2.0}
+
+DEFAULT_OUT = "rgc-study-out"
+
+
+def _optional(name: str):
+    try:
+        return importlib.import_module(name)
+    except ModuleNotFoundError as exc:
+        if exc.name is not None and name.startswith(exc.name):
+            return None
+        raise
+
+
+def _existing_file(kind: str):
+    def check(path: str) -> str:
+        if not os.path.isfile(path):
+            raise argparse.ArgumentTypeError(f"{kind} {path!r}: no such file")
+        return path
+    return check
+
+
+def _nonneg_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0: {v}")
+    return v
+
+
+def _pos_int(text: str) -> int:
+    v = _nonneg_int(text)
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1: {v}")
+    return v
+
+
+def register(subparsers) -> None:
+    """Add run, trial, analyze, report and bench to ``rgc-study``."""
+    p = subparsers.add_parser("run", help="run a whole study (default: the paper's protocol, 12 participants)",
+                              description="Run (or resume) a study: every trial of the protocol, then "
+                              "metrics, tables, figures and report.html in --out.")
+    p.add_argument("--config", type=_existing_file("config"), help="study config TOML (docs/study.md); "
+                   "default: the built-in protocol")
+    p.add_argument("--params", type=_existing_file("params"),
+                   help="controller parameter TOML (e.g. from `rgc-study identify`); replaces [controller]")
+    p.add_argument("--seed", type=_nonneg_int, help="study seed (overrides study.seed)")
+    p.add_argument("--out", default=DEFAULT_OUT, help=f"output folder (default {DEFAULT_OUT}); "
+                   "finished trials already there are kept")
+    p.add_argument("--jobs", type=_nonneg_int, help="worker processes (0 = one per core; overrides study.jobs)")
+    p.add_argument("--participants", type=_pos_int, help="number of participants (overrides study.participants)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=cmd_run)
+
+    p = subparsers.add_parser("trial", help="run one trial and print its metrics",
+                              description="Run one trial of one simulated participant and print its metrics.")
+    build_trial_parser(p)
+    p.set_defaults(func=cmd_trial)
+
+    p = subparsers.add_parser("analyze", help="recompute metrics, tables, figures and report of a study folder",
+                              description="Recompute metrics.csv, tables, hypotheses, figures and "
+                              "report.html from the trial files in DIR.")
+    p.add_argument("dir", metavar="DIR", help="a study folder written by `rgc-study run`")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_analyze)
+
+    p = subparsers.add_parser("report", help="rebuild report.html of a study folder",
+                              description="Rebuild tables, hypotheses and report.html from DIR/metrics.csv "
+                              "and the figures in DIR/figures.")
+    p.add_argument("dir", metavar="DIR", help="an analysed study folder")
+    p.set_defaults(func=cmd_report)
+
+    p = subparsers.add_parser("bench", help="run the benchmarks of every area with short settings",
+                              description="Run every installed rgc.bench area with short settings and "
+                              "print one combined table.")
+    p.add_argument("--json", action="store_true", help="print the figures as JSON")
+    p.add_argument("--areas", nargs="+", metavar="AREA", help="only these areas")
+    p.set_defaults(func=cmd_bench)
+
+
+def build_trial_parser(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """The options of ``trial``; other areas extend it (module doc)."""
+    p.add_argument("--condition", required=True, choices=study_config.ALL_CONDITIONS)
+    p.add_argument("--P", type=int, choices=(0, 1), required=True, help="physical compliance (0/1)")
+    p.add_argument("--V", type=int, choices=(0, 1), required=True, help="verbal compliance (0/1)")
+    p.add_argument("--seed", type=_nonneg_int, default=0, help="the trial's seed (default 0)")
+    p.add_argument("--out", default="rgc-trial-out", help="folder for the trial's files (default rgc-trial-out)")
+    p.add_argument("--config", type=_existing_file("config"), help="study config TOML (its protocol, "
+                   "controller, learner, speech and sim sections apply)")
+    p.add_argument("--params", type=_existing_file("params"), help="controller parameter TOML")
+    p.add_argument("--participant", type=_nonneg_int, default=0,
+                   help="index of the participant in the population sampled with study.seed (default 0)")
+    for hook in TRIAL_ARGUMENT_HOOKS:
+        hook(p)
+    robots = _optional("rgc.robots")
+    if robots is not None and hasattr(robots, "add_trial_arguments"):
+        robots.add_trial_arguments(p)
+    return p
+
+
+def _trial_function(args) -> Callable[..., Any]:
+    robots = _optional("rgc.robots")
+    if robots is not None and hasattr(robots, "trial_function"):
+        fn = robots.trial_function(args)
+        if fn is not None:
+            return fn
+    from .runner import default_trial_function
+
+    return default_trial_function()
+
+
+def cmd_run(args) -> int:
+    from .runner import run_study
+
+    cfg = study_config.load(args.config, params=args.params,
+                            overrides={"study": {"seed": args.seed, "jobs": args.jobs,
+                                                 "participants": args.participants}})
+    if os.path.exists(args.out) and not os.path.isdir(args.out):
+        raise UsageError(f"--out {args.out}: exists and is not a folder")
+    manifest = run_study(cfg, args.out, progress=not args.quiet)
+    print(f"{manifest['trials']} trials ({manifest['trials_run']} run, {manifest['trials_reused']} kept) "
+          f"in {manifest['wall_s']:.1f} s with {manifest['jobs']} jobs -> {args.out}")
+    if manifest["failed"]:
+        first = manifest["failed"][0]
+        print(f"error: {len(manifest['failed'])} trial(s) failed; first: {first['trial']}: {first['error']}",
+              file=sys.stderr)
+        return 1
+    _print_verdicts(args.out)
+    print(f"open {os.path.join(args.out, 'report.html')}")
+    return 0
+
+
+def _print_verdicts(out_dir: str) -> None:
+    from rgc.analysis import load_hypotheses
+
+    try:
+        hyps = load_hypotheses(out_dir)
+    except OSError:
+        return
+    for h in hyps:
+        print(f"{h['id']} {h['verdict']}: {h['statement']}")
+
+
+def cmd_trial(args) -> int:
+    from rgc.analysis.io import read_events, read_telemetry
+    from rgc.analysis.metrics import METRICS, UNITS, default_classifier, trial_metrics
+
+    from . import protocol
+    from .runner import default_participants, execute_trial
+
+    cfg = study_config.load(args.config, params=args.params)
+    if args.participant >= cfg["study"]["participants"]:
+        cfg["study"]["participants"] = args.participant + 1
+    fn = _trial_function(args)
+    participants = default_participants(args.participant + 1, cfg["study"]["seed"], cfg["learner"])
+    pid = protocol.participant_id(args.participant)
+    spec = protocol.TrialSpec(id=protocol.trial_id(pid, args.condition, args.P, args.V, 0), participant=pid,
+                              participant_index=args.participant, condition=args.condition, P=args.P, V=args.V,
+                              trial=0, seed=args.seed, session_position=0)
+    if os.path.exists(args.out) and not os.path.isdir(args.out):
+        raise UsageError(f"--out {args.out}: exists and is not a folder")
+    info = execute_trial(spec.to_dict(), protocol.run_trial_config(cfg, spec, participants[args.participant]),
+                         args.out, fn)
+    m = trial_metrics(read_telemetry(args.out), read_events(args.out), info["duration"], info["completed"],
+                      ratio_rule=cfg["analysis"]["ratio_when_no_encouraging"], classify=default_classifier())
+    print(f"{spec.id}: {'completed' if info['completed'] else 'not completed'} in {info['duration']:.2f} s "
+          f"(wall {info['wall_s']:.2f} s) -> {args.out}")
+    for name in METRICS:
+        unit = f" {UNITS[name]}" if UNITS[name] else ""
+        print(f"  {name:20s} {m[name]:.4g}{unit}")
+    return 0
+
+
+def cmd_analyze(args) -> int:
+    from rgc import analysis
+    from .progress import Progress
+
+    t0 = time.perf_counter()
+    res = analysis.analyze(args.dir, progress=Progress("analysis", 0, enabled=not args.quiet).update)
+    print(f"analysed {res['summary']['trials']} trials in {time.perf_counter() - t0:.1f} s -> {res['report']}")
+    for h in res["hypotheses"]:
+        print(f"{h['id']} {h['verdict']}: {h['statement']}")
+    return 0
+
+
+def cmd_report(args) -> int:
+    from rgc import analysis
+
+    print(analysis.report(args.dir))
+    return 0
+
+
+def _flatten(prefix: str, value: Any, rows: list[tuple[str, str]]) -> None:
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _flatten(f"{prefix}.{k}" if prefix else str(k), v, rows)
+    elif isinstance(value, bool) or value is None or isinstance(value, str):
+        rows.append((prefix, str(value)))
+    elif isinstance(value, (int, float)):
+        rows.append((prefix, f"{value:.4g}" if isinstance(value, float) and math.isfinite(value) else str(value)))
+    elif isinstance(value, (list, tuple)) and len(value) <= 6 and all(isinstance(x, (int, float)) for x in value):
+        rows.append((prefix, ", ".join(f"{x:.4g}" for x in value)))
+
+
+def bench_areas(areas: list[str] | None = None) -> dict[str, dict]:
+    """Run the installed benchmark areas with short settings; area -> result dict."""
+    from rgc.bench import AREAS
+
+    unknown = [a for a in areas or [] if a not in AREAS]
+    if unknown:
+        raise UsageError(f"bench: unknown area(s) {', '.join(unknown)} (known: {', '.join(AREAS)})")
+    results = {}
+    for area in areas or AREAS:
+        module = _optional(f"rgc.bench.{area}")
+        if module is None:
+            continue
+        parser = argparse.ArgumentParser(prog=f"bench {area}")
+        if hasattr(module, "add_arguments"):
+            module.add_arguments(parser)
+        args = parser.parse_args([])
+        quick = getattr(module, "QUICK", None)
+        for key, value in (quick if quick is not None else QUICK_DEFAULTS).items():
+            if hasattr(args, key):
+                setattr(args, key, value)
+        args.json = False
+        print(f"bench: {area} ...", file=sys.stderr, flush=True)
+        results[area] = module.run(args)
+    return results
+
+
+def cmd_bench(args) -> int:
+    results = bench_areas(args.areas)
+    if args.json:
+        print(json.dumps(results, indent=2, default=str))
+        return 0
+    rows: list[tuple[str, str, str]] = []
+    for area, res in results.items():
+        flat: list[tuple[str, str]] = []
+        _flatten("", res, flat)
+        rows += [(area, k, v) for k, v in flat]
+    w0 = max([len(r[0]) for r in rows] + [4])
+    w1 = max([len(r[1]) for r in rows] + [6])
+    print(f"{'area'.ljust(w0)}  {'figure'.ljust(w1)}  value")
+    print(f"{'-' * w0}  {'-' * w1}  -----")
+    for a, k, v in rows:
+        print(f"{a.ljust(w0)}  {k.ljust(w1)}  {v}")
+    if not results:
+        print("no benchmark areas installed", file=sys.stderr)
+    return 0

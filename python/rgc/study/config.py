@@ -1,0 +1,291 @@
+"""Study configuration: TOML in, validated, defaults filled in, TOML out.
+
+A study config has these sections (every one optional; docs/study.md lists every key):
+
+``[study]``      the protocol: participants, trials per cell, seed, conditions, regimes, the fixed
+                 channel of the single-modality conditions, repetitions, time limit, jobs,
+                 ablations, telemetry decimation, condition order.
+``[controller]`` controller parameters, passed to :func:`rgc.config.load_controller_params`
+                 (the ``mode`` is set per condition by the study, so it may not be given here).
+``[learner]``    overrides of the learner population, passed to
+                 :func:`rgc.sim.population.sample_participants` as ``population``.
+``[speech]``, ``[language]``  passed to the speech policy / language layer unchanged.
+``[sim]``        passed to the simulator unchanged.
+``[analysis]``   how the analysis treats edge cases (the ratio rule) and which trials it plots.
+
+Unknown keys and out-of-range values raise :class:`rgc.ConfigError` naming the key, e.g.
+``study.participants: must be >= 1``.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import os
+import tomllib
+from typing import Any, Mapping
+
+import tomli_w
+
+import rgc
+
+#: The paper's four conditions (Sec. 2.2), in the order the tables list them.
+PAPER_CONDITIONS = ("verbal_only", "physical_only", "baseline", "adaptive")
+#: Ablation name (``[study] ablations``) -> the condition name handed to ``rgc.sim.run_trial``.
+ABLATION_CONDITIONS = {"oracle": "adaptive_oracle", "fixed": "adaptive_fixed"}
+#: Every condition the study knows.
+ALL_CONDITIONS = PAPER_CONDITIONS + tuple(ABLATION_CONDITIONS.values())
+#: All four compliance regimes (P, V), in the order of include/rgc/compliance_state.hpp (2P + V).
+ALL_REGIMES = ((0, 0), (0, 1), (1, 0), (1, 1))
+
+RATIO_RULES = ("divide_by_one", "undefined")
+ORDER_RULES = ("balanced_latin_square", "as_listed")
+
+DEFAULTS: dict[str, dict[str, Any]] = {
+    "study": {
+        "participants": 12,            # N simulated learners, each doing every cell (within-subject)
+        "trials_per_cell": 1,          # trials per (participant, condition, regime)
+        "seed": 0,                     # root of every random draw of the study
+        "conditions": list(PAPER_CONDITIONS),
+        "regimes": [list(r) for r in ALL_REGIMES],
+        "verbal_only_P": 1,            # P held by verbal_only (it varies only V)
+        "physical_only_V": 1,          # V held by physical_only (it varies only P)
+        "repetitions": 2,              # repetitions of the exercise that complete a trial
+        "time_limit_s": 30.0,          # [s] a trial not done by then is recorded as not completed
+        "jobs": 0,                     # worker processes; 0 = one per CPU core
+        "ablations": ["oracle", "fixed"],
+        "fixed_P_hat": 0.5,            # the belief held by the adaptive_fixed ablation
+        "fixed_V_hat": 0.5,
+        "telemetry_decimation": 5,     # keep every k-th control tick in the telemetry
+        "order": "balanced_latin_square",
+    },
+    "controller": {},
+    "learner": {},
+    "speech": {},
+    "language": {},
+    "sim": {},
+    "analysis": {
+        "ratio_when_no_encouraging": "divide_by_one",
+        "timeline_participant": 0,     # index of the participant whose trials get a timeline figure
+    },
+}
+
+PASS_THROUGH_SECTIONS = ("controller", "learner", "speech", "language", "sim")
+
+
+def _err(key: str, message: str) -> rgc.ConfigError:
+    return rgc.ConfigError(f"{key}: {message}")
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_number(v: Any) -> bool:
+    return (isinstance(v, (int, float)) and not isinstance(v, bool)) and math.isfinite(float(v))
+
+
+def _int(key: str, v: Any, lo: int | None = None, hi: int | None = None) -> int:
+    if not _is_int(v):
+        raise _err(key, f"must be an integer, got {v!r}")
+    if lo is not None and v < lo:
+        raise _err(key, f"must be >= {lo}, got {v}")
+    if hi is not None and v > hi:
+        raise _err(key, f"must be <= {hi}, got {v}")
+    return int(v)
+
+
+def _number(key: str, v: Any, lo: float | None = None, hi: float | None = None,
+            lo_open: bool = False) -> float:
+    if not _is_number(v):
+        raise _err(key, f"must be a finite number, got {v!r}")
+    v = float(v)
+    if lo is not None and (v < lo or (lo_open and v == lo)):
+        raise _err(key, f"must be {'>' if lo_open else '>='} {lo:g}, got {v:g}")
+    if hi is not None and v > hi:
+        raise _err(key, f"must be <= {hi:g}, got {v:g}")
+    return v
+
+
+def _choice(key: str, v: Any, choices) -> str:
+    if v not in choices:
+        raise _err(key, f"must be one of {', '.join(map(str, choices))}; got {v!r}")
+    return v
+
+
+def _bit(key: str, v: Any) -> int:
+    if not _is_int(v) or v not in (0, 1):
+        raise _err(key, f"must be 0 or 1, got {v!r}")
+    return int(v)
+
+
+def _validate_study(s: dict) -> None:
+    s["participants"] = _int("study.participants", s["participants"], lo=1)
+    s["trials_per_cell"] = _int("study.trials_per_cell", s["trials_per_cell"], lo=1)
+    s["seed"] = _int("study.seed", s["seed"], lo=0)
+    conds = s["conditions"]
+    if not isinstance(conds, list) or not conds:
+        raise _err("study.conditions", "must be a non-empty list of condition names")
+    for c in conds:
+        _choice("study.conditions", c, PAPER_CONDITIONS)
+    if len(set(conds)) != len(conds):
+        raise _err("study.conditions", f"lists a condition twice: {conds}")
+    regimes = s["regimes"]
+    if not isinstance(regimes, list) or not regimes:
+        raise _err("study.regimes", "must be a non-empty list of [P, V] pairs")
+    seen = set()
+    for i, r in enumerate(regimes):
+        if not isinstance(r, list) or len(r) != 2:
+            raise _err(f"study.regimes[{i}]", f"must be a pair [P, V], got {r!r}")
+        pv = (_bit(f"study.regimes[{i}][0]", r[0]), _bit(f"study.regimes[{i}][1]", r[1]))
+        if pv in seen:
+            raise _err("study.regimes", f"lists regime {list(pv)} twice")
+        seen.add(pv)
+    s["regimes"] = [list(r) for r in sorted(seen)]
+    s["verbal_only_P"] = _bit("study.verbal_only_P", s["verbal_only_P"])
+    s["physical_only_V"] = _bit("study.physical_only_V", s["physical_only_V"])
+    s["repetitions"] = _int("study.repetitions", s["repetitions"], lo=1)
+    s["time_limit_s"] = _number("study.time_limit_s", s["time_limit_s"], lo=0.0, lo_open=True)
+    s["jobs"] = _int("study.jobs", s["jobs"], lo=0)
+    abl = s["ablations"]
+    if not isinstance(abl, list):
+        raise _err("study.ablations", f"must be a list (of {', '.join(ABLATION_CONDITIONS)})")
+    for a in abl:
+        _choice("study.ablations", a, tuple(ABLATION_CONDITIONS))
+    if len(set(abl)) != len(abl):
+        raise _err("study.ablations", f"lists an ablation twice: {abl}")
+    s["fixed_P_hat"] = _number("study.fixed_P_hat", s["fixed_P_hat"], lo=0.0, hi=1.0)
+    s["fixed_V_hat"] = _number("study.fixed_V_hat", s["fixed_V_hat"], lo=0.0, hi=1.0)
+    s["telemetry_decimation"] = _int("study.telemetry_decimation", s["telemetry_decimation"], lo=1)
+    s["order"] = _choice("study.order", s["order"], ORDER_RULES)
+
+
+def _validate_analysis(a: dict, participants: int) -> None:
+    a["ratio_when_no_encouraging"] = _choice("analysis.ratio_when_no_encouraging",
+                                             a["ratio_when_no_encouraging"], RATIO_RULES)
+    a["timeline_participant"] = _int("analysis.timeline_participant", a["timeline_participant"],
+                                     lo=0, hi=participants - 1)
+
+
+def _validate_controller(c: dict) -> None:
+    if "mode" in c:
+        raise _err("controller.mode", "is set by the study for each condition; remove it")
+    if not c:
+        return
+    try:
+        from rgc.config import load_controller_params
+    except ModuleNotFoundError:  # controller loader not part of this installation
+        return
+    try:
+        load_controller_params(copy.deepcopy(c))
+    except rgc.ConfigError as exc:
+        raise rgc.ConfigError(f"controller: {exc}") from None
+
+
+def _validate_learner(overrides: dict) -> None:
+    if not overrides:
+        return
+    try:
+        from rgc.sim.population import sample_participants
+    except ModuleNotFoundError:
+        return
+    try:
+        sample_participants(1, 0, population=copy.deepcopy(overrides))
+    except rgc.ConfigError as exc:
+        raise rgc.ConfigError(f"learner: {exc}") from None
+    except (TypeError, ValueError, KeyError) as exc:
+        raise rgc.ConfigError(f"learner: {exc}") from None
+
+
+def resolve(raw: Mapping[str, Any] | None = None, *, validate_components: bool = True) -> dict:
+    """Validate a config mapping and return it with every default filled in.
+
+    ``raw`` is the parsed TOML (or any dict of the same shape). Raises :class:`rgc.ConfigError`
+    naming the first bad key. With ``validate_components`` the ``[controller]`` and ``[learner]``
+    sections are checked by their own loaders when those are installed.
+    """
+    raw = copy.deepcopy(dict(raw or {}))
+    cfg = copy.deepcopy(DEFAULTS)
+    for section, value in raw.items():
+        if section not in DEFAULTS:
+            raise _err(section, f"unknown section (known: {', '.join(DEFAULTS)})")
+        if not isinstance(value, dict):
+            raise _err(section, "must be a table")
+        if section in PASS_THROUGH_SECTIONS:
+            cfg[section] = value
+            continue
+        for key, v in value.items():
+            if key not in DEFAULTS[section]:
+                raise _err(f"{section}.{key}", f"unknown key (known: {', '.join(DEFAULTS[section])})")
+            cfg[section][key] = v
+    _validate_study(cfg["study"])
+    _validate_analysis(cfg["analysis"], cfg["study"]["participants"])
+    if validate_components:
+        _validate_controller(cfg["controller"])
+        _validate_learner(cfg["learner"])
+    return cfg
+
+
+def read_toml(path: str | os.PathLike) -> dict:
+    """Parse a TOML file; a missing file or a syntax error is an :class:`rgc.ConfigError`."""
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise rgc.ConfigError(f"{path}: no such file")
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except tomllib.TOMLDecodeError as exc:
+        raise rgc.ConfigError(f"{path}: not valid TOML: {exc}") from None
+
+
+def load(path: str | os.PathLike | None = None, *, params: str | os.PathLike | None = None,
+         overrides: Mapping[str, Mapping[str, Any]] | None = None) -> dict:
+    """Read a study config (``None`` = the built-in default), apply ``--params`` and overrides.
+
+    ``params`` is a controller parameter TOML (e.g. written by ``rgc-study identify``); it replaces
+    the ``[controller]`` section. Its ``mode`` key, if any, is dropped: the study sets the mode of
+    each condition. ``overrides`` maps section -> {key: value} (command-line options) and wins over
+    the file.
+    """
+    raw = read_toml(path) if path is not None else {}
+    if params is not None:
+        ctrl = read_toml(params)
+        ctrl.pop("mode", None)
+        raw["controller"] = ctrl
+    for section, values in (overrides or {}).items():
+        raw.setdefault(section, {})
+        if not isinstance(raw[section], dict):
+            raise _err(section, "must be a table")
+        raw[section].update({k: v for k, v in values.items() if v is not None})
+    return resolve(raw)
+
+
+def dumps(cfg: Mapping[str, Any]) -> str:
+    """The config as TOML text (the form written to ``DIR/config.toml``)."""
+    return tomli_w.dumps(_toml_safe(cfg))
+
+
+def write(cfg: Mapping[str, Any], path: str | os.PathLike) -> None:
+    """Write the resolved config atomically."""
+    path = os.fspath(path)
+    tmp = path + ".tmp"
+    with open(tmp, "w", encoding="utf-8") as f:
+        f.write(dumps(cfg))
+    os.replace(tmp, path)
+
+
+def _toml_safe(v: Any) -> Any:
+    if isinstance(v, Mapping):
+        return {str(k): _toml_safe(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_toml_safe(x) for x in v]
+    if hasattr(v, "tolist"):  # numpy scalars and arrays
+        return _toml_safe(v.tolist())
+    return v
+
+
+def study_conditions(cfg: Mapping[str, Any]) -> list[str]:
+    """Conditions run by the study: the listed ones, then the ablations (when adaptive is listed)."""
+    s = cfg["study"]
+    conds = [c for c in PAPER_CONDITIONS if c in s["conditions"]]
+    conds += [ABLATION_CONDITIONS[a] for a in s["ablations"]]
+    return conds

@@ -1,0 +1,214 @@
+"""Running a study: every trial of the protocol, in parallel, resumable, then the analysis.
+
+Folder layout written here (docs/study.md): ``config.toml`` (resolved config),
+``participants.json`` (the sampled learner population), ``manifest.json`` and
+``trials/<trial id>/``; the simulator writes the telemetry and events of each trial there and this
+runner writes its ``trial.json`` last, through a rename, with ``"status": "finished"``. A trial
+folder without that file is an interrupted trial: it is deleted and run again on resumption;
+a finished one is kept as it is.
+"""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import datetime as _dt
+import json
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import time
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+import rgc
+
+from . import config as study_config
+from . import protocol
+from .progress import Progress
+from rgc.analysis.io import read_trial_info, write_json_atomic
+
+TrialFunction = Callable[..., Any]
+
+
+def default_trial_function() -> TrialFunction:
+    """``rgc.sim.run_trial`` (the simulator), or a clear error when it is not installed."""
+    try:
+        from rgc.sim import run_trial
+    except (ModuleNotFoundError, ImportError) as exc:
+        raise rgc.Error(f"the simulator is not available (rgc.sim.run_trial: {exc})") from None
+    return run_trial
+
+
+def default_participants(n: int, seed: int, population: Mapping[str, Any] | None) -> list[dict]:
+    """``rgc.sim.population.sample_participants`` (the learner population)."""
+    try:
+        from rgc.sim.population import sample_participants
+    except (ModuleNotFoundError, ImportError) as exc:
+        raise rgc.Error(f"the learner population is not available (rgc.sim.population: {exc})") from None
+    return sample_participants(n, seed, population=population or None)
+
+
+def resolve_jobs(jobs: int) -> int:
+    """0 -> one worker per CPU core."""
+    return jobs if jobs > 0 else max(1, os.cpu_count() or 1)
+
+
+def git_describe() -> str | None:
+    """``git describe --always --dirty`` of the checkout rgc runs from, None outside a checkout."""
+    here = os.path.dirname(os.path.abspath(rgc.__file__))
+    try:
+        res = subprocess.run(["git", "describe", "--always", "--dirty"], cwd=here, capture_output=True,
+                             text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return res.stdout.strip() or None if res.returncode == 0 else None
+
+
+def is_finished(trial_dir: str, spec: protocol.TrialSpec) -> bool:
+    """True when trial_dir holds a finished trial.json of exactly this trial (same seed)."""
+    info = read_trial_info(trial_dir)
+    if info is None or info.get("status") != "finished":
+        return False
+    return all(info.get(k) == v for k, v in (("condition", spec.condition), ("P", spec.P), ("V", spec.V),
+                                             ("participant", spec.participant), ("trial", spec.trial),
+                                             ("seed", spec.seed)))
+
+
+def execute_trial(spec: dict, run_config: dict, trial_dir: str,
+                  trial_fn: TrialFunction | None = None) -> dict:
+    """Run one trial into ``trial_dir`` and write its trial.json last; returns that dict.
+
+    Runs in a worker process. A leftover partial folder of the same trial is removed first.
+    """
+    fn = trial_fn or default_trial_function()
+    if os.path.exists(trial_dir):
+        shutil.rmtree(trial_dir)
+    os.makedirs(trial_dir)
+    t0 = time.perf_counter()
+    result = fn(spec["condition"], spec["P"], spec["V"], seed=spec["seed"], out=trial_dir, config=run_config)
+    wall = time.perf_counter() - t0
+    info = read_trial_info(trial_dir) or {}  # what the simulator wrote, kept and completed
+    info.update(spec)
+    info.update({"completed": bool(result.completed), "duration": float(result.duration),
+                 "wall_s": wall, "status": "finished"})
+    write_json_atomic(os.path.join(trial_dir, "trial.json"), info)
+    return info
+
+
+def _check_same_study(out_dir: str, cfg: Mapping[str, Any]) -> None:
+    path = os.path.join(out_dir, "config.toml")
+    if not os.path.exists(path):
+        return
+    old = study_config.resolve(study_config.read_toml(path), validate_components=False)
+
+    def strip(c):
+        c = json.loads(json.dumps(c))
+        c["study"].pop("jobs", None)
+        c.pop("analysis", None)  # analysis settings may change between runs
+        return c
+
+    if strip(old) != strip(cfg):
+        raise rgc.ConfigError(f"{out_dir}: holds a study with a different configuration "
+                              f"(see {path}); use another --out folder")
+
+
+def run_study(cfg: Mapping[str, Any], out_dir: str, *, jobs: int | None = None,
+              trial_fn: TrialFunction | None = None,
+              participants_fn: Callable[[int, int, Any], Sequence[Mapping[str, Any]]] | None = None,
+              progress: bool = True, analyze: bool = True) -> dict:
+    """Run (or resume) a study into ``out_dir``; returns the manifest dict.
+
+    ``trial_fn(condition, P, V, seed=, out=, config=)`` defaults to ``rgc.sim.run_trial`` and
+    ``participants_fn(n, seed, population)`` to the learner population; both are parameters so
+    that other trial back-ends can be plugged in. Trials that raise are reported in the manifest
+    (``failed``) and left unfinished, so a later run retries them.
+    """
+    started = time.perf_counter()
+    started_utc = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+    s = cfg["study"]
+    jobs = resolve_jobs(s["jobs"] if jobs is None else jobs)
+    if trial_fn is None:
+        default_trial_function()  # fail early, in the parent, when the simulator is missing
+    os.makedirs(out_dir, exist_ok=True)
+    _check_same_study(out_dir, cfg)
+    study_config.write(cfg, os.path.join(out_dir, "config.toml"))
+
+    participants = [dict(p) for p in (participants_fn or default_participants)(
+        s["participants"], s["seed"], cfg["learner"])]
+    if len(participants) != s["participants"]:
+        raise rgc.Error(f"the population gave {len(participants)} participants, {s['participants']} asked")
+    ids = [protocol.participant_id(i) for i in range(len(participants))]
+    write_json_atomic(os.path.join(out_dir, "participants.json"),
+                      {pid: p for pid, p in zip(ids, participants)})
+
+    specs = protocol.build_trials(cfg)
+    trials_dir = os.path.join(out_dir, "trials")
+    os.makedirs(trials_dir, exist_ok=True)
+    pending = [sp for sp in specs if not is_finished(os.path.join(trials_dir, sp.id), sp)]
+    reused = len(specs) - len(pending)
+
+    bar = Progress("trials", len(specs), enabled=progress)
+    bar.update(reused)
+    failed: list[dict] = []
+
+    def submit_args(sp: protocol.TrialSpec):
+        return (sp.to_dict(), protocol.run_trial_config(cfg, sp, participants[sp.participant_index]),
+                os.path.join(trials_dir, sp.id), trial_fn)
+
+    if jobs > 1 and len(pending) > 1:
+        with cf.ProcessPoolExecutor(max_workers=min(jobs, len(pending))) as pool:
+            futures = {pool.submit(execute_trial, *submit_args(sp)): sp for sp in pending}
+            try:
+                for fut in cf.as_completed(futures):
+                    sp = futures[fut]
+                    try:
+                        fut.result()
+                    except Exception as exc:  # noqa: BLE001 - reported per trial, study goes on
+                        failed.append({"trial": sp.id, "error": f"{type(exc).__name__}: {exc}"})
+                    bar.advance()
+            except KeyboardInterrupt:
+                pool.shutdown(wait=False, cancel_futures=True)
+                raise
+    else:
+        for sp in pending:
+            try:
+                execute_trial(*submit_args(sp))
+            except Exception as exc:  # noqa: BLE001
+                failed.append({"trial": sp.id, "error": f"{type(exc).__name__}: {exc}"})
+            bar.advance()
+
+    manifest = {
+        "rgc_version": rgc.__version__,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "platform": platform.platform(),
+        "git_describe": git_describe(),
+        "command": " ".join(sys.argv),
+        "seed": s["seed"],
+        "jobs": jobs,
+        "started_utc": started_utc,
+        "trials": len(specs),
+        "trials_run": len(pending) - len(failed),
+        "trials_reused": reused,
+        "failed": failed,
+        "participants": len(participants),
+        "conditions": study_config.study_conditions(cfg),
+        "condition_order": {pid: protocol.condition_order(cfg, i) for i, pid in enumerate(ids)},
+        "trials_wall_s": round(time.perf_counter() - started, 3),
+    }
+    write_json_atomic(os.path.join(out_dir, "manifest.json"), manifest)
+    if analyze and len(failed) < len(specs):
+        from rgc import analysis
+
+        t0 = time.perf_counter()
+        analysis.analyze(out_dir, progress=Progress("analysis", 0, enabled=progress).update)
+        manifest["analysis_wall_s"] = round(time.perf_counter() - t0, 3)
+    manifest["wall_s"] = round(time.perf_counter() - started, 3)
+    write_json_atomic(os.path.join(out_dir, "manifest.json"), manifest)
+    if analyze and len(failed) < len(specs):
+        from rgc import analysis
+
+        analysis.report(out_dir)  # again, so that the report shows the final manifest
+    return manifest
