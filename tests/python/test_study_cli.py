@@ -89,13 +89,13 @@ def test_trial_parser_hook():
     from rgc.study import cli as study_cli
 
     added = []
-    study_cli.TRIAL_ARGUMENT_HOOKS.append(lambda p: added.append(p.add_argument("--robot-ip")))
+    study_cli.TRIAL_ARGUMENT_HOOKS.append(lambda p: added.append(p.add_argument("--hook-option")))
     try:
         p = study_cli.build_trial_parser(argparse.ArgumentParser())
-        args = p.parse_args(["--condition", "adaptive", "--P", "1", "--V", "0", "--robot-ip", "10.0.0.2"])
+        args = p.parse_args(["--condition", "adaptive", "--P", "1", "--V", "0", "--hook-option", "x"])
     finally:
         study_cli.TRIAL_ARGUMENT_HOOKS.pop()
-    assert added and args.robot_ip == "10.0.0.2" and args.seed == 0
+    assert added and args.hook_option == "x" and args.seed == 0
 
 
 def test_bench_combined_table(capsys):
