@@ -239,7 +239,10 @@ def _flatten(prefix: str, value: Any, rows: list[tuple[str, str]]) -> None:
 
 
 def bench_areas(areas: list[str] | None = None) -> dict[str, dict]:
-    """Run the installed benchmark areas with short settings; area -> result dict."""
+    """Run the installed benchmark areas with short settings; area -> result dict.
+
+    An area that raises gives ``{"error": "..."}`` and the others still run.
+    """
     from rgc.bench import AREAS
 
     unknown = [a for a in areas or [] if a not in AREAS]
@@ -260,7 +263,10 @@ def bench_areas(areas: list[str] | None = None) -> dict[str, dict]:
                 setattr(args, key, value)
         args.json = False
         print(f"bench: {area} ...", file=sys.stderr, flush=True)
-        results[area] = module.run(args)
+        try:
+            results[area] = module.run(args)
+        except Exception as exc:  # noqa: BLE001 - one area's failure must not hide the others
+            results[area] = {"error": f"{type(exc).__name__}: {exc}"}
     return results
 
 
@@ -268,7 +274,7 @@ def cmd_bench(args) -> int:
     results = bench_areas(args.areas)
     if args.json:
         print(json.dumps(results, indent=2, default=str))
-        return 0
+        return 1 if any(isinstance(r, dict) and set(r) == {"error"} for r in results.values()) else 0
     rows: list[tuple[str, str, str]] = []
     for area, res in results.items():
         flat: list[tuple[str, str]] = []
@@ -282,4 +288,8 @@ def cmd_bench(args) -> int:
         print(f"{a.ljust(w0)}  {k.ljust(w1)}  {v}")
     if not results:
         print("no benchmark areas installed", file=sys.stderr)
+    failed = [a for a, r in results.items() if isinstance(r, dict) and set(r) == {"error"}]
+    if failed:
+        print(f"error: benchmark area(s) failed: {', '.join(failed)}", file=sys.stderr)
+        return 1
     return 0

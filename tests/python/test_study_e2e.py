@@ -1,0 +1,86 @@
+"""End to end with the real simulator (rgc.sim.run_trial and the learner population): small
+studies (2 participants, short time limit)."""
+import json
+import math
+import os
+
+import pandas as pd
+import pytest
+
+from rgc.cli import main
+from rgc.study import config, runner
+
+sim = pytest.importorskip("rgc.sim")
+if not hasattr(sim, "run_trial"):
+    pytest.skip("rgc.sim.run_trial is not available", allow_module_level=True)
+pytest.importorskip("rgc.sim.population")
+
+SMALL = {"study": {"participants": 2, "repetitions": 1, "time_limit_s": 8.0, "regimes": [[0, 0], [1, 1]],
+                   "ablations": ["oracle", "fixed"], "telemetry_decimation": 10}}
+
+
+@pytest.fixture(scope="module")
+def small_study(tmp_path_factory):
+    out = tmp_path_factory.mktemp("study")
+    manifest = runner.run_study(config.resolve(SMALL), str(out), jobs=2, progress=False)
+    return out, manifest
+
+
+def test_small_study_outputs(small_study):
+    out, manifest = small_study
+    assert manifest["failed"] == []
+    # per participant: verbal_only 2 + physical_only 2 + 4 conditions x 2 regimes
+    assert manifest["trials"] == 2 * (2 + 2 + 4 * 2)
+    for name in ("config.toml", "manifest.json", "metrics.csv", "tables.md", "tables.csv", "report.html",
+                 "hypotheses.json"):
+        assert (out / name).is_file()
+    m = pd.read_csv(out / "metrics.csv")
+    wide = m.pivot_table(index=["participant", "condition", "P", "V", "trial"], columns="metric", values="value")
+    assert len(wide) == manifest["trials"]
+    for metric in ("position_error", "velocity_error", "smoothness", "completion_time", "median_force"):
+        assert wide[metric].notna().all() and (wide[metric] >= 0).all(), metric
+    assert (wide["completion_time"] <= 8.0 + 0.05).all()
+    physical = wide.xs("physical_only", level="condition")
+    assert (physical["speaking_frequency"] == 0).all() and physical["instr_encour_ratio"].isna().all()
+    figs = set(os.listdir(out / "figures"))
+    assert {"study1_modalities.png", "study2_controllers.png", "guidance_patterns.png"} <= figs
+    assert "timeline_adaptive_P0V0.png" in figs
+    hyps = json.loads((out / "hypotheses.json").read_text())
+    assert [h["id"] for h in hyps] == ["H1", "H2", "H3", "H4"]
+    assert all(h["verdict"] in ("supported", "partly supported", "not supported", "not tested") for h in hyps)
+
+
+def test_trial_files_follow_the_contract(small_study):
+    out, _ = small_study
+    d = out / "trials" / "p01_adaptive_P0V0_t0"
+    info = json.loads((d / "trial.json").read_text())
+    for key in ("participant", "condition", "P", "V", "trial", "seed", "completed", "duration"):
+        assert key in info
+    from rgc.analysis.io import read_events, read_telemetry
+
+    tel = read_telemetry(d)
+    for col in ("t", "x_x", "xd_x", "x_ref_x", "xd_ref_x", "F_h_x", "U_p_x", "P_hat", "V_hat", "A_p"):
+        assert col in tel.columns, col
+    assert all(e.get("type") for e in read_events(d))
+
+
+def test_resume_reruns_nothing(small_study, tmp_path):
+    out, manifest = small_study
+    stamp = (out / "trials" / "p02_baseline_P1V1_t0" / "trial.json").stat().st_mtime_ns
+    again = runner.run_study(config.resolve(SMALL), str(out), jobs=1, progress=False, analyze=False)
+    assert again["trials_run"] == 0 and again["trials_reused"] == manifest["trials"]
+    assert (out / "trials" / "p02_baseline_P1V1_t0" / "trial.json").stat().st_mtime_ns == stamp
+
+
+def test_trial_command_is_deterministic(tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[study]\nrepetitions = 1\ntime_limit_s = 6.0\ntelemetry_decimation = 10\n")
+    args = ["trial", "--condition", "adaptive", "--P", "0", "--V", "1", "--seed", "3", "--config", str(cfg)]
+    assert main(args + ["--out", str(tmp_path / "a")]) == 0
+    first = capsys.readouterr().out
+    assert main(args + ["--out", str(tmp_path / "b")]) == 0
+    second = capsys.readouterr().out
+    strip = lambda s: [l for l in s.splitlines() if l.startswith("  ")]  # noqa: E731
+    assert strip(first) == strip(second) and len(strip(first)) == 7
+    info = json.loads((tmp_path / "a" / "trial.json").read_text())
+    assert info["seed"] == 3 and info["status"] == "finished" and not math.isnan(info["duration"])
