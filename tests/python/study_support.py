@@ -78,3 +78,9 @@ def synthetic_trial(condition, P, V, seed=0, out=None, config=None):
 
 def failing_trial(condition, P, V, seed=0, out=None, config=None):
     raise RuntimeError("boom")
+
+
+def config_rejecting_trial(condition, P, V, seed=0, out=None, config=None):
+    import rgc
+
+    raise rgc.ConfigError("sim.bogus: unknown key")

@@ -11,7 +11,7 @@ import pytest
 import rgc
 from rgc.study import config, runner
 
-from study_support import failing_trial, synthetic_participants, synthetic_trial
+from study_support import config_rejecting_trial, failing_trial, synthetic_participants, synthetic_trial
 
 SMALL = {"study": {"participants": 2, "conditions": ["baseline", "adaptive"], "regimes": [[0, 0], [1, 1]],
                    "ablations": []}}
@@ -81,3 +81,9 @@ def test_refuses_a_folder_of_another_study(tmp_path):
     other = {"study": dict(SMALL["study"], seed=5)}
     with pytest.raises(rgc.ConfigError, match="different configuration"):
         run(tmp_path, raw=other, analyze=False)
+
+
+def test_a_config_the_simulator_rejects_stops_the_study(tmp_path):
+    with pytest.raises(rgc.ConfigError, match="sim.bogus"):
+        run(tmp_path, trial_fn=config_rejecting_trial, analyze=False)
+    assert os.listdir(tmp_path / "trials") == []

@@ -157,6 +157,23 @@ def run_study(cfg: Mapping[str, Any], out_dir: str, *, jobs: int | None = None,
         return (sp.to_dict(), protocol.run_trial_config(cfg, sp, participants[sp.participant_index]),
                 os.path.join(trials_dir, sp.id), trial_fn)
 
+    if pending:
+        # The first trial runs here, in the parent: a configuration the simulator rejects
+        # (rgc.ConfigError from [sim], [speech], ...) stops the study as a user mistake at once,
+        # instead of failing every trial in the workers.
+        first = pending.pop(0)
+        try:
+            execute_trial(*submit_args(first))
+        except rgc.ConfigError:
+            shutil.rmtree(os.path.join(trials_dir, first.id), ignore_errors=True)
+            raise
+        except Exception as exc:  # noqa: BLE001
+            failed.append({"trial": first.id, "error": f"{type(exc).__name__}: {exc}"})
+        bar.advance()
+        pending_count = len(pending) + 1
+    else:
+        pending_count = 0
+
     if jobs > 1 and len(pending) > 1:
         with cf.ProcessPoolExecutor(max_workers=min(jobs, len(pending))) as pool:
             futures = {pool.submit(execute_trial, *submit_args(sp)): sp for sp in pending}
@@ -190,7 +207,7 @@ def run_study(cfg: Mapping[str, Any], out_dir: str, *, jobs: int | None = None,
         "jobs": jobs,
         "started_utc": started_utc,
         "trials": len(specs),
-        "trials_run": len(pending) - len(failed),
+        "trials_run": pending_count - len(failed),
         "trials_reused": reused,
         "failed": failed,
         "participants": len(participants),
