@@ -21,10 +21,14 @@ from __future__ import annotations
 import copy
 import math
 import os
-import tomllib
 from typing import Any, Mapping
 
 import tomli_w
+
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10 (the tomli dependency)
+    import tomli as tomllib
 
 import rgc
 
