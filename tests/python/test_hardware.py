@@ -271,7 +271,11 @@ SIGTERM_SCRIPT = textwrap.dedent("""
     from rgc.robots.ur import URConfig, URRobot, run_loop
     from rgc.robots.ur_rtde_double import URRTDEDouble
     double = URRTDEDouble(rate_hz=500, realtime=True, log_path=sys.argv[1])
-    robot = URRobot(URConfig(host="192.0.2.10", zero_ft=False), control_factory=double.control_factory,
+    zeroing = sys.argv[2] == "zeroing"
+    if zeroing:  # the arm keeps moving: the zeroing window waits (up to 60 s) for it to be still
+        double.twist = [0.02, 0, 0, 0, 0, 0]
+    robot = URRobot(URConfig(host="192.0.2.10", zero_ft=zeroing, still_timeout_s=60.0),
+                    control_factory=double.control_factory,
                     receive_factory=double.receive_factory, dashboard_factory=double.dashboard_factory)
     robot.connect()
     result = run_loop(robot, lambda k, s, dt: [0.01, 0, 0, 0, 0, 0], max_periods=500 * 60)
@@ -280,16 +284,18 @@ SIGTERM_SCRIPT = textwrap.dedent("""
 """)
 
 
-def test_sigterm_turns_into_a_clean_stop(tmp_path):
+@pytest.mark.parametrize("phase", ["loop", "zeroing"])
+def test_sigterm_turns_into_a_clean_stop(tmp_path, phase):
     log = tmp_path / "calls.jsonl"
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
-    proc = subprocess.Popen([sys.executable, "-c", SIGTERM_SCRIPT, str(log)], env=env,
+    proc = subprocess.Popen([sys.executable, "-c", SIGTERM_SCRIPT, str(log), phase], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    marker = '"speedL"' if phase == "loop" else '"kickWatchdog"'
     try:
         deadline = time.monotonic() + 30
-        while time.monotonic() < deadline:  # wait until the loop is sending speedL
-            if log.exists() and log.read_text().count('"speedL"') >= 20:
+        while time.monotonic() < deadline:  # wait until the loop (or the zeroing window) runs
+            if log.exists() and log.read_text().count(marker) >= 20:
                 break
             time.sleep(0.05)
         else:
@@ -305,6 +311,8 @@ def test_sigterm_turns_into_a_clean_stop(tmp_path):
     control = [m for i, m, a, t in calls if i == "control"]
     assert control[-3:] == ["speedStop", "stopScript", "disconnect"]
     assert "speedL" not in control[control.index("speedStop"):]
+    if phase == "zeroing":
+        assert "zeroFtSensor" not in control and "speedL" not in control
 
 
 # ------------------------------------------------------------------------------------------------

@@ -477,12 +477,13 @@ class URRobot:
 # ------------------------------------------------------------------------------------------------
 
 
-def zero_ft_sensor(robot: URRobot) -> dict:
+def zero_ft_sensor(robot: URRobot, should_stop: Callable[[], bool] = lambda: False) -> dict:
     """Zero the F/T sensor once the arm has been still and unloaded for a window.
 
     Paced at the robot's rate (kicking the watchdog): waits up to still_timeout_s for still_window_s
     in which |v_tcp| < still_speed; then, if max |F| in that window exceeds zero_max_force, refuses
     (someone or something is loading the arm) without zeroing. Returns what it saw.
+    `should_stop()` is polled once a period (SIGTERM): True raises TrialStop("sigterm").
     \\throws ZeroingRefused.
     """
     cfg = robot.config
@@ -493,6 +494,8 @@ def zero_ft_sensor(robot: URRobot) -> dict:
     c = robot.control
     r = robot.receive
     for _ in range(n_max):
+        if should_stop():
+            raise TrialStop("sigterm", {"type": "phase", "name": "sigterm"})
         t0 = c.initPeriod()
         v = r.getActualTCPSpeed()
         F = r.getActualTCPForce()
@@ -637,7 +640,7 @@ def run_loop(robot: URRobot, tick: Tick, *, max_periods: int, zero: bool | None 
             robot.prepare()
             events.append({"type": "phase", "name": "watchdog", "watchdog_hz": cfg.watchdog_hz})
             if cfg.zero_ft if zero is None else zero:
-                info = zero_ft_sensor(robot)
+                info = zero_ft_sensor(robot, lambda: sigterm.requested)
                 events.append({"type": "phase", "name": "ft_zeroed", **info})
             robot.read_state(state)
             q0 = quat_from_rotvec(state.pose[3:])
