@@ -104,3 +104,65 @@ def trial_function(args):
     cfg = load_hw_config(getattr(args, "hw_config", None), robot=robot, host=ip)
     return hardware_trial_function(cfg, dry_run=bool(getattr(args, "dry_run", False)))
 
+
+
+def cmd_hw_trial(args) -> int:
+    import os
+    import tomllib
+
+    import numpy as np
+
+    from rgc.sim.telemetry import write_trial_info
+
+    from .trial import hardware_trial_function
+
+    cfg = load_hw_config(args.hw_config, robot=args.robot, host=args.robot_ip)
+    controller: dict = {}
+    if args.params is not None:
+        try:
+            with open(args.params, "rb") as f:
+                controller = tomllib.load(f)
+        except OSError as exc:
+            raise UsageError(f"--params {args.params}: {exc.strerror}") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise rgc.ConfigError(f"--params {args.params}: {exc}") from None
+    if os.path.exists(args.out) and not os.path.isdir(args.out):
+        raise UsageError(f"--out {args.out}: exists and is not a folder")
+    config = {"controller": controller, "trial": {"time_limit_s": args.time_limit,
+                                                  "telemetry_decimation": args.decimation}}
+    run = hardware_trial_function(cfg, dry_run=args.dry_run)
+    result = run(args.condition, None, None, seed=0, out=args.out, config=config)
+    body = result.loop.body_s
+    info = {"condition": args.condition, "robot": cfg.robot, "host": cfg.host, "dry_run": args.dry_run,
+            "completed": bool(result.completed), "duration": float(result.duration), "status": "finished",
+            "stop_reason": result.loop.reason, "periods": result.loop.periods, "overruns": result.loop.overruns}
+    write_trial_info(args.out, info)
+    faults = [e for e in result.events if e.get("type") == "fault"]
+    print(f"{args.condition} on {cfg.robot} at {cfg.host}{' (dry run)' if args.dry_run else ''}: "
+          f"{'completed' if result.completed else 'not completed'} in {result.duration:.2f} s, "
+          f"{result.loop.periods} periods, {result.loop.overruns} over budget"
+          + (f", loop body p50 {np.percentile(body, 50) * 1e6:.0f} us p99 {np.percentile(body, 99) * 1e6:.0f} us"
+             if len(body) else "") + f" -> {args.out}")
+    for e in faults:
+        print(f"  fault: {e.get('message')}")
+    return 0 if not faults else 1
+
+
+def register_hw_trial(subparsers) -> None:
+    """``rgc-study hw-trial``: a real trial without the study's ``trial`` subcommand."""
+    from .trial import MODES
+
+    p = subparsers.add_parser(
+        "hw-trial", help="run one guidance trial on a real UR arm (docs/hardware.md)",
+        description="Run one trial on a real UR arm through ur_rtde: same trial folder (telemetry.arrows, "
+                    "events.jsonl, trial.json) as a simulated trial.")
+    p.add_argument("--condition", required=True, choices=sorted(MODES))
+    p.add_argument("--robot", choices=sorted(RATES_HZ), default=None, help="ur5e (500 Hz, default) or ur5 (CB3)")
+    p.add_argument("--robot-ip", required=True, metavar="IP")
+    p.add_argument("--dry-run", action="store_true", help="run the whole loop but send zero velocity")
+    p.add_argument("--params", metavar="TOML", help="controller parameter file")
+    p.add_argument("--hw-config", metavar="TOML", help="hardware config file")
+    p.add_argument("--time-limit", type=_positive("--time-limit"), default=120.0, help="seconds (default 120)")
+    p.add_argument("--decimation", type=int, default=1, help="telemetry every N periods (default 1)")
+    p.add_argument("--out", required=True, help="folder for the trial's files")
+    p.set_defaults(func=cmd_hw_trial)
