@@ -20,7 +20,6 @@ from scipy.spatial.transform import Rotation
 
 import rgc
 from rgc.robots import ur
-from rgc.robots.command_check import CommandCheck, CommandCheckParams
 from rgc.robots.ur import ForceFilter, HardwareError, URConfig, URRobot, ZeroingRefused, run_loop
 from rgc.robots.ur_rtde_double import SAFETY_PROTECTIVE_STOP, URRTDEDouble
 
@@ -345,7 +344,7 @@ def test_non_finite_state_stops_before_any_command():
 
 def test_over_limit_commands_are_clamped_before_speedl():
     rng = np.random.default_rng(7)
-    params = CommandCheckParams()
+    params = rgc.SafetyParams()
     double = URRTDEDouble(pose0=(0.3, 0.0, 0.4, 0.0, math.pi, 0.0))
     robot = make_robot(double, zero_ft=False, orientation_gain=0.0)
     dt = 1 / 500
@@ -363,7 +362,7 @@ def test_workspace_box_holds_against_an_outward_command():
     # start 2 cm inside the +x face, push outwards at full speed: the double's TCP stays inside
     upper = (0.5, 0.85, 0.95)
     double = URRTDEDouble(pose0=(0.48, 0.0, 0.4, 0.0, math.pi, 0.0))
-    cfg = dict(zero_ft=False, command_check=CommandCheckParams(workspace_upper=upper))
+    cfg = dict(zero_ft=False, safety={"workspace_upper": upper})
     robot = make_robot(double, **cfg)
     xs = []
     run_loop(robot, lambda k, s, dt: xs.append(s.tcp_position()[0]) or [1.0, 0, 0, 0, 0, 0], max_periods=500)
@@ -380,13 +379,30 @@ def test_over_force_stops_the_trial():
     assert fault["fault"] == "OverForce" and fault["value"] == pytest.approx(200.0)
 
 
-def test_command_check_stop_is_latched():
-    check = CommandCheck()
-    state = ur.URState()
-    out = np.zeros(6)
-    assert check(state, np.array([0.004, 0, 0, 0, 0, 0]), 0.002, out) == "ok"
-    assert check(state, np.array([np.nan] * 6), 0.002, out) == "stop"
-    assert check(state, np.array([0.01, 0, 0, 0, 0, 0]), 0.002, out) == "stop" and not out.any()
+def test_a_single_bad_force_sample_is_held_not_sent():
+    # one NaN F/T sample: the safety layer holds the last valid wrench (<= 2 ticks), the trial goes on
+    double = URRTDEDouble(force=lambda t: (float("nan"),) * 6 if abs(t - 0.01) < 1e-9 else (1.0, 0, 0, 0, 0, 0))
+    robot = make_robot(double, zero_ft=False)
+    seen = []
+    result = run_loop(robot, lambda k, s, dt: seen.append(s.wrench_base.copy()) or [0.01, 0, 0, 0, 0, 0],
+                      max_periods=20)
+    assert result.completed and np.isfinite(seen).all()
+    assert np.isfinite(speedl_args(double)).all() and len(speedl_args(double)) == 20
+
+
+def test_backend_is_an_rgc_robot_interface():
+    double = URRTDEDouble(force=lambda t: (1.0, 2.0, 3.0, 0.1, 0.2, 0.3))
+    robot = make_robot(double)
+    assert isinstance(robot, rgc.RobotInterface) and robot.n_joints() == 6
+    s = robot.read_state()
+    assert isinstance(s, rgc.RobotState)
+    assert np.allclose(s.tcp_position, double.pose[:3]) and np.allclose(s.wrench_base, [1, 2, 3, 0.1, 0.2, 0.3])
+    assert np.allclose(s.tcp_rotation, Rotation.from_rotvec(double.pose[3:]).as_matrix(), atol=1e-12)
+    assert robot.write_command(rgc.RobotCommand.speed_l(np.array([0.01, 0, 0, 0, 0, 0]), 0.5))
+    assert double.calls[-1] == ("control", "speedL", ([0.01, 0, 0, 0, 0, 0], 0.5, 0.0))
+    assert robot.write_command(rgc.RobotCommand.stop(1.5))
+    assert double.calls[-1] == ("control", "speedStop", (1.5,))
+    robot.close()
 
 
 def test_dry_run_sends_zero_velocity_but_runs_the_loop():
@@ -424,8 +440,9 @@ def test_protective_stop_state_flags():
     double = URRTDEDouble(protective_stop_at=1)
     robot = make_robot(double)
     robot.control.waitPeriod(robot.control.initPeriod())
-    s = robot.read_state()
+    s = robot.read_sample()
     assert s.safety_mode == SAFETY_PROTECTIVE_STOP and s.protective_stop and not s.emergency_stop
+    assert robot.read_state().protective_stop
     robot.close()
 
 
@@ -512,9 +529,18 @@ def test_bad_hardware_config_names_the_key(tmp_path):
     with pytest.raises(rgc.ConfigError, match="unknown key 'watchdogg_hz'"):
         load_hw_config(str(bad))
     good = tmp_path / "ok.toml"
-    good.write_text('robot = "ur5"\nforce_deadband = 2.0\n[command_check]\nmax_tcp_speed = 0.1\n')
+    good.write_text('robot = "ur5"\nforce_deadband = 2.0\n[safety]\nmax_tcp_speed = 0.1\n'
+                    'workspace_upper = [0.5, 0.5, 0.5]\n')
     cfg = load_hw_config(str(good), host="10.0.0.2")
-    assert cfg.effective_rate_hz == 125 and cfg.command_check.max_tcp_speed == 0.1 and cfg.host == "10.0.0.2"
+    assert cfg.effective_rate_hz == 125 and cfg.host == "10.0.0.2"
+    p = ur.safety_params(cfg.safety)
+    assert p.max_tcp_speed == 0.1 and np.allclose(p.workspace.upper, 0.5)
+    bad.write_text("[safety]\nmax_tcp_sped = 0.1\n")
+    with pytest.raises(rgc.ConfigError, match="safety.'max_tcp_sped'"):
+        load_hw_config(str(bad))
+    bad.write_text("[safety]\nmax_tcp_speed = -1\n")
+    with pytest.raises(rgc.ConfigError, match="max_tcp_speed"):
+        load_hw_config(str(bad))
 
 
 # ------------------------------------------------------------------------------------------------

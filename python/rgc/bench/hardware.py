@@ -2,8 +2,8 @@
 
 Runs ``rgc.robots.ur.run_loop`` in real time at the robot's rate against
 ``rgc.robots.ur_rtde_double`` (which sleeps to each period's deadline like ur_rtde's waitPeriod)
-and reports, per period, the loop body (read state, force filter, tick, orientation hold, command
-checks, speedL, kickWatchdog: what must fit in a period) and the spacing of successive
+and reports, per period, the loop body (read state, safety layer in, force filter, tick,
+orientation hold, safety layer out, speedL, kickWatchdog: what must fit in a period) and the spacing of successive
 ``initPeriod`` calls (the period jitter a robot would see). ``--tick controller`` runs the C++
 ``rgc.GuidanceController`` step inside (GIL released by the binding); ``--tick zero`` measures the
 path alone. No robot is involved: the real ur_rtde getters and speedL add their own cost (a mutex
@@ -46,7 +46,8 @@ def run(args) -> dict:
     def person(t):  # a gentle push along x and y, like an arm being guided
         return (3.0 * math.sin(2.0 * t), 2.0 * math.cos(1.3 * t), 0.5, 0.0, 0.0, 0.0)
 
-    double = URRTDEDouble(rate_hz=rate, realtime=True, force=person)
+    version = "URSoftware 5.11.1" if args.robot == "ur5e" else "URSoftware 3.15.7"
+    double = URRTDEDouble(rate_hz=rate, realtime=True, force=person, polyscope_version=version)
     robot = URRobot(URConfig(robot=args.robot, host="bench", zero_ft=False), control_factory=double.control_factory,
                     receive_factory=double.receive_factory, dashboard_factory=double.dashboard_factory)
     robot.connect()

@@ -30,7 +30,7 @@ def _positive(name: str):
 
 
 def load_hw_config(path: str | None, **overrides) -> URConfig:
-    """URConfig from a TOML file (top-level keys = URConfig fields, ``[command_check]`` table) and
+    """URConfig from a TOML file (top-level keys = URConfig fields, ``[safety]`` table of rgc.SafetyParams fields) and
     command-line overrides (None values are ignored). \\throws rgc.ConfigError naming the key."""
     data: dict = {}
     if path is not None:

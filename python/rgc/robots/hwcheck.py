@@ -38,7 +38,7 @@ def hw_check(config: URConfig, *, duration_s: float = 2.0, receive_factory: Call
             forces[i] = r.getActualTCPForce()
             modes.add(int(r.getSafetyMode()))
             r.waitPeriod(t0)
-        state = robot.read_state()
+        state = robot.read_sample()
         protective = bool(r.isProtectiveStopped())
         emergency = bool(r.isEmergencyStopped())
         robot_mode = int(r.getRobotMode())

@@ -24,8 +24,6 @@ from .ur import HardwareError, LoopResult, URConfig, URRobot, URState, run_loop
 #: are simulation-only.
 MODES = {"adaptive": "adaptive", "baseline": "baseline", "physical_only": "physical_only",
          "verbal_only": "verbal_only"}
-#: rgc.SafetyStatus values for the telemetry column safety_status.
-SAFETY_STATUS = {"ok": 0, "limited": 1, "stop": 3}
 
 
 def default_trajectory(start, reference_csv: str | None = None):
@@ -92,7 +90,7 @@ class TelemetryRecorder:
         self.t0: float | None = None
         self.rows = 0
 
-    def __call__(self, k: int, state: URState, requested: np.ndarray, sent: np.ndarray, status: str,
+    def __call__(self, k: int, state: URState, requested: np.ndarray, sent: np.ndarray, status: int,
                  body_s: float = float("nan")) -> None:
         if k % self.decimation:
             return
@@ -114,7 +112,7 @@ class TelemetryRecorder:
         c["s"][i], c["repetition"][i], c["outward"][i] = o.s, o.repetition, o.outward
         c["progress"][i], c["S"][i], c["port_energy"][i] = o.progress, o.S, o.port_energy
         c["speaking"][i] = 0.0
-        c["safety_status"][i] = SAFETY_STATUS[status]
+        c["safety_status"][i] = status  # int(rgc.SafetyStatus)
         c["loop_body_s"][i] = body_s
         self.n += 1
         if self.n == self.chunk:

@@ -1,10 +1,11 @@
 """A real UR5e / UR5 (CB3) behind rgc's robot interface, through ur_rtde (docs/hardware.md).
 
-``URRobot`` is the backend: ``read_state`` / ``write_command`` / ``stop``, the same three calls as
-the simulated arm. ``run_loop`` paces a control tick at the robot's rate with ur_rtde's
-``initPeriod()``/``waitPeriod()``, kicks the RTDE watchdog every period, applies the command checks
-before every ``speedL``, watches the robot's safety mode, and stops the arm on every way out
-(normal end, exception, Ctrl-C, SIGTERM). ``zero_ft_sensor`` zeroes the F/T sensor only when the
+``URRobot`` is the backend, an ``rgc.RobotInterface`` like the simulated arm: ``read_state()`` ->
+``rgc.RobotState``, ``write_command(rgc.RobotCommand)``, ``stop()``. ``run_loop`` paces a control
+tick at the robot's rate with ur_rtde's ``initPeriod()``/``waitPeriod()``, kicks the RTDE watchdog
+every period, passes every sample and every command through the C++ safety layer
+(``rgc.SafetyLayer``, docs/safety.md), watches the robot's safety mode, and stops the arm on every
+way out (normal end, exception, Ctrl-C, SIGTERM). ``zero_ft_sensor`` zeroes the F/T sensor only when the
 arm is still and unloaded. ``ForceFilter`` holds the prototype's optional soft deadband and
 exponential smoothing.
 
@@ -29,7 +30,6 @@ import numpy as np
 
 import rgc
 
-from .command_check import CommandCheck, CommandCheckParams
 
 #: Nominal RTDE rate of each supported arm [Hz]: e-Series 500, CB3 125.
 RATES_HZ = {"ur5e": 500.0, "ur5": 125.0}
@@ -82,7 +82,8 @@ class URConfig:
     rate_hz: float | None = None          # [Hz] None: the arm's nominal rate (RATES_HZ)
     connect_timeout_s: float = 3.0        # [s] TCP probe of the RTDE port before ur_rtde connects
     watchdog_hz: float = MIN_WATCHDOG_HZ  # [Hz] RTDE watchdog: the arm stops if not kicked this often
-    speedl_acceleration: float = 10.0     # [m/s^2] speedL's acceleration (the prototype's 10)
+    speedl_acceleration: float | None = None  # [m/s^2] speedL acceleration; None: the command's
+                                          # (SafetyParams.max_tcp_acceleration); the prototype used 10
     stop_acceleration: float = 2.5        # [m/s^2] speedStop's deceleration
     payload_kg: float | None = None       # [kg] setPayload mass; None: keep the installation's
     payload_cog_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # [m] payload centre of gravity in tool0
@@ -99,7 +100,7 @@ class URConfig:
     orientation_gain: float = 1.0         # [1/s] hold the start orientation: w = k * rotvec(R0 R^T)
     max_consecutive_overruns: int = 10    # loop bodies in a row longer than a period -> stop
     reference_csv: str | None = None      # recorded path (base frame) for real trials; None: built-in exercise
-    command_check: CommandCheckParams = field(default_factory=CommandCheckParams)
+    safety: dict = field(default_factory=dict)  # rgc.SafetyParams fields (+ workspace_lower/upper)
 
     @property
     def period_s(self) -> float:
@@ -117,7 +118,10 @@ class URConfig:
             bad("robot", f"must be one of {', '.join(RATES_HZ)}")
         if self.rate_hz is not None and not (0 < self.rate_hz <= 500):
             bad("rate_hz", "must be in (0, 500]")
-        for name in ("connect_timeout_s", "speedl_acceleration", "stop_acceleration", "still_speed",
+        if self.speedl_acceleration is not None and not (math.isfinite(self.speedl_acceleration)
+                                                         and self.speedl_acceleration > 0):
+            bad("speedl_acceleration", "must be a finite number > 0 (or unset)")
+        for name in ("connect_timeout_s", "stop_acceleration", "still_speed",
                      "still_window_s", "still_timeout_s", "zero_max_force"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
@@ -138,7 +142,7 @@ class URConfig:
                 bad(name, "must be a finite number >= 0")
         if self.max_consecutive_overruns < 1:
             bad("max_consecutive_overruns", "must be >= 1")
-        self.command_check.validate()
+        safety_params(self.safety)
         return self
 
     @classmethod
@@ -149,11 +153,40 @@ class URConfig:
         for key in d:
             if key not in names:
                 raise rgc.ConfigError(f"hardware config: unknown key {key!r} (known: {', '.join(sorted(names))})")
-        if "command_check" in d:
-            d["command_check"] = CommandCheckParams.from_dict(d["command_check"])
+        if "safety" in d and not isinstance(d["safety"], dict):
+            raise rgc.ConfigError("hardware config: safety must be a table of rgc.SafetyParams fields")
         if "payload_cog_m" in d:
             d["payload_cog_m"] = tuple(float(c) for c in d["payload_cog_m"])
         return cls(**d).validate()
+
+
+def safety_params(d: dict) -> "rgc.SafetyParams":
+    """rgc.SafetyParams from a dict of its field names; the box as workspace_lower / workspace_upper
+    [m] (3 numbers each, base). \\throws rgc.ConfigError naming safety.<key>."""
+    p = rgc.SafetyParams()
+    for key, value in d.items():
+        if key in ("workspace_lower", "workspace_upper"):
+            box = p.workspace
+            v = np.asarray(value, dtype=float)
+            if v.shape != (3,):
+                raise rgc.ConfigError(f"hardware config: safety.{key} = {value!r}: must be 3 numbers [m]")
+            if key == "workspace_lower":
+                box.lower = v
+            else:
+                box.upper = v
+            p.workspace = box
+        elif key.startswith("_") or not hasattr(p, key) or key == "workspace" or callable(getattr(p, key)):
+            raise rgc.ConfigError(f"hardware config: unknown key safety.{key!r}")
+        else:
+            try:
+                setattr(p, key, value)
+            except TypeError:
+                raise rgc.ConfigError(f"hardware config: safety.{key} = {value!r}: wrong type") from None
+    try:
+        p.validate()
+    except rgc.ConfigError as exc:
+        raise rgc.ConfigError(f"hardware config: safety: {exc}") from None
+    return p
 
 
 # ------------------------------------------------------------------------------------------------
@@ -239,6 +272,20 @@ class URState:
         return self.wrench_base[:3]
 
 
+def to_robot_state(s: URState, out: "rgc.RobotState") -> "rgc.RobotState":
+    """Copy a URState into an rgc.RobotState (6 joints) and return it."""
+    out.t = s.t
+    out.sequence = s.sequence
+    out.q = s.q
+    out.qd = s.qd
+    out.T_base_tool0 = s.T_base_tool0
+    out.tcp_twist = s.tcp_twist
+    out.wrench_base = s.wrench_base
+    out.protective_stop = s.protective_stop
+    out.emergency_stop = s.emergency_stop
+    return out
+
+
 def _rotvec_rows(rx: float, ry: float, rz: float) -> tuple:
     """Rodrigues in plain floats: axis-angle [rad] -> rotation matrix rows."""
     th = math.sqrt(rx * rx + ry * ry + rz * rz)
@@ -320,8 +367,9 @@ class ForceFilter:
 # ------------------------------------------------------------------------------------------------
 
 
-class URRobot:
-    """A UR arm through ur_rtde: read_state / write_command / stop, plus connect and the watchdog.
+class URRobot(rgc.RobotInterface):
+    """A UR arm through ur_rtde: an rgc.RobotInterface (read_state / write_command / stop, as the
+    simulated arm), plus connect, prepare (payload, watchdog) and the fast read_sample of the loop.
 
     Args:
       config: a validated URConfig (host, robot, rate, ...).
@@ -336,6 +384,7 @@ class URRobot:
     def __init__(self, config: URConfig, *, control_factory: Callable | None = None,
                  receive_factory: Callable | None = None, dashboard_factory: Callable | None = None,
                  probe_timeout_s: float | None = None, dry_run: bool = False) -> None:
+        rgc.RobotInterface.__init__(self)
         self.config = config.validate()
         self._real = receive_factory is None
         self._control_factory = control_factory or real_control_factory
@@ -416,8 +465,8 @@ class URRobot:
             raise HardwareError(f"setWatchdog({cfg.watchdog_hz} Hz) was refused")
 
     # -- the robot interface ----------------------------------------------------------------------
-    def read_state(self, state: URState | None = None) -> URState:
-        """Fill `state` (or a new URState) with the latest RTDE sample."""
+    def read_sample(self, state: URState | None = None) -> URState:
+        """Fill `state` (or a new URState) with the latest RTDE sample (the loop's fast path)."""
         s = state if state is not None else URState()
         r = self.receive
         t = float(r.getTimestamp())
@@ -440,10 +489,26 @@ class URRobot:
         s.sequence = self._sequence
         return s
 
-    def write_command(self, twist_base: Sequence[float]) -> bool:
-        """speedL(twist [m/s; rad/s] in base); zeros in a dry run. False if ur_rtde refused it."""
-        xd = self._zero6 if self.dry_run else [float(v) for v in twist_base]
-        return bool(self.control.speedL(xd, self.config.speedl_acceleration, 0.0))
+    def read_state(self) -> "rgc.RobotState":
+        """The latest sample as an rgc.RobotState (base frame at tool0; stop flags from the safety mode)."""
+        return to_robot_state(self.read_sample(), rgc.RobotState(6))
+
+    def write_command(self, command: "rgc.RobotCommand") -> bool:
+        """Send one rgc.RobotCommand: SpeedL -> speedL, SpeedJ -> speedJ, Stop -> speedStop.
+
+        In a dry run SpeedL/SpeedJ are sent as zeros. The acceleration is the command's (or
+        config.speedl_acceleration when set / the command has none). False if ur_rtde refused it.
+        """
+        kind = command.kind
+        if kind == rgc.CommandKind.Stop:
+            a = command.acceleration if command.acceleration > 0 else self.config.stop_acceleration
+            return bool(self.control.speedStop(a))
+        a = self.config.speedl_acceleration or (command.acceleration if command.acceleration > 0 else 1.0)
+        if kind == rgc.CommandKind.SpeedL:
+            xd = self._zero6 if self.dry_run else command.twist_base.tolist()
+            return bool(self.control.speedL(xd, a, 0.0))
+        qd = self._zero6 if self.dry_run else command.qd.tolist()
+        return bool(self.control.speedJ(qd, a, 0.0))
 
     def kick_watchdog(self) -> None:
         self.control.kickWatchdog()
@@ -581,6 +646,13 @@ class _SigtermToStop:
             signal.signal(signal.SIGTERM, self._previous)
 
 
+def _layer_fault(layer) -> dict:
+    e = layer.event
+    name = e.fault.name
+    return {"type": "fault", "source": "safety", "fault": name, "t": e.t, "value": e.value,
+            "message": f"safety layer: {name} (value {e.value:.4g}); trial stopped"}
+
+
 def orientation_hold(q0: Sequence[float], rotvec: Sequence[float], gain: float) -> tuple[float, float, float]:
     """[rad/s] angular velocity (base) turning tool0 back to its start orientation q0 (w, x, y, z):
     w = gain * rotvec(R0 R^T), R the orientation of the axis-angle `rotvec` [rad]. Plain floats."""
@@ -606,23 +678,27 @@ def run_loop(robot: URRobot, tick: Tick, *, max_periods: int, zero: bool | None 
     """Run `tick` once per robot period for at most max_periods, safely. Always stops the arm.
 
     Order: payload and watchdog (``prepare``), F/T zeroing (if config.zero_ft / `zero`), then per
-    period: initPeriod -> read_state -> safety mode check (a protective or emergency stop ends the
-    trial with a fault event; never resumed) -> force filter -> tick -> orientation hold -> command
-    checks -> speedL (zeros in a dry run) -> kickWatchdog -> waitPeriod. On every exit (end of
+    period: initPeriod -> read_sample -> safety mode check (a protective, safeguard or emergency stop
+    ends the trial with a fault event; never resumed) -> SafetyLayer.filter_input -> force filter
+    -> tick -> orientation hold -> SafetyLayer.filter_command -> write_command (speedL; zeros in a
+    dry run) -> kickWatchdog -> waitPeriod. A latched stop of the safety layer ends the trial too. On every exit (end of
     periods, tick returning None, fault, exception, KeyboardInterrupt, SIGTERM): speedStop(),
     stopScript(), disconnect. The Python garbage collector is off for the duration.
 
     `tick` gets the state with ``wrench_base[:3]`` already filtered. `on_period(k, state, requested,
     sent, status, body_s)` is called after each speedL for telemetry (requested = the tick's twist
-    with the orientation hold, sent = what the checks let through (speedL gets zeros instead in a
-    dry run), body_s = this period's loop body [s]).
+    with the orientation hold, sent = what the safety layer let through (speedL gets zeros instead in
+    a dry run), status = int(rgc.SafetyStatus) of the command, body_s = this period's body [s]).
     """
     cfg = robot.config
     period = robot.period_s
     events: list[dict] = []
     body = np.zeros(max_periods)
     state = URState()
-    check = CommandCheck(cfg.command_check)
+    layer = rgc.SafetyLayer(safety_params(cfg.safety))
+    raw = rgc.RobotState(6)
+    PROTECTIVE = rgc.SafetyStatus.ProtectiveStop
+    HOLDING = rgc.SafetyStatus.Holding
     force_filter = ForceFilter(cfg.force_deadband, cfg.force_smoothing_tau_s)
     requested = np.zeros(6)
     sent = np.zeros(6)
@@ -642,7 +718,7 @@ def run_loop(robot: URRobot, tick: Tick, *, max_periods: int, zero: bool | None 
             if cfg.zero_ft if zero is None else zero:
                 info = zero_ft_sensor(robot, lambda: sigterm.requested)
                 events.append({"type": "phase", "name": "ft_zeroed", **info})
-            robot.read_state(state)
+            robot.read_sample(state)
             q0 = quat_from_rotvec(state.pose[3:])
             events.append({"type": "phase", "name": "start", "t": state.t, "dry_run": robot.dry_run,
                            "rate_hz": robot.rate_hz, "pose": [float(v) for v in state.pose]})
@@ -653,7 +729,7 @@ def run_loop(robot: URRobot, tick: Tick, *, max_periods: int, zero: bool | None 
                     raise TrialStop("sigterm", {"type": "phase", "name": "sigterm"})
                 t_start = control.initPeriod()
                 b0 = perf()
-                robot.read_state(state)
+                robot.read_sample(state)
                 if state.safety_mode not in SAFETY_MODES_RUN:
                     name = SAFETY_MODES.get(state.safety_mode, str(state.safety_mode))
                     raise TrialStop("fault", {"type": "fault", "source": "robot", "fault": name,
@@ -664,6 +740,13 @@ def run_loop(robot: URRobot, tick: Tick, *, max_periods: int, zero: bool | None 
                 elif state.t > t_last:
                     dt = state.t - t_last
                 t_last = state.t
+                status_in, filtered = layer.filter_input(to_robot_state(state, raw))
+                if status_in == PROTECTIVE:
+                    raise TrialStop("fault", _layer_fault(layer))
+                state.wrench_base[:] = filtered.wrench_base  # held / clamped
+                if status_in == HOLDING:
+                    state.T_base_tool0[:] = filtered.T_base_tool0
+                    state.tcp_twist[:] = filtered.tcp_twist
                 state.wrench_base[:3] = force_filter(state.wrench_base[:3], dt)
                 twist = tick(k, state, dt)
                 if twist is None:
@@ -674,12 +757,12 @@ def run_loop(robot: URRobot, tick: Tick, *, max_periods: int, zero: bool | None 
                     requested[3] += wx
                     requested[4] += wy
                     requested[5] += wz
-                status = check(state, requested, dt, sent)
-                if status == "stop":
-                    raise TrialStop("fault", {"type": "fault", "source": "safety", "fault": check.fault,
-                                              "t": state.t, "value": check.fault_value,
-                                              "message": f"command check: {check.fault}; trial stopped"})
-                if not robot.write_command(sent):
+                status, command = layer.filter_command(filtered, requested[:3], dt, requested[3:])
+                if status == PROTECTIVE:
+                    raise TrialStop("fault", _layer_fault(layer))
+                sent[:] = command.twist_base
+                status = int(status)
+                if not robot.write_command(command):
                     raise TrialStop("fault", {"type": "fault", "source": "ur_rtde", "fault": "speedL_refused",
                                               "t": state.t, "message": "speedL was refused (control script "
                                               "not running or robot not in normal mode); trial stopped"})
