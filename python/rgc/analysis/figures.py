@@ -17,6 +17,7 @@ from typing import Iterable, Mapping
 
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
@@ -132,16 +133,14 @@ def timeline(tel, events: list[Mapping], title: str, path: str) -> str:
     ax.set_ylabel("force [N]", fontsize=8)
     ax.legend(fontsize=7, loc="upper right", ncol=3, frameon=False)
 
-    ax = axes[2]
+    ax = axes[2]  # one axis for both errors: cm and cm/s have the same scale here
     e, ed = _norm(tel, "e"), _norm(tel, "ed")
     if e is not None:
-        ax.plot(t, e, lw=0.8, color="#4c72b0", label="|e| [m]")
-    ax.set_ylabel("|e| [m]", fontsize=8)
+        ax.plot(t, 100 * e, lw=0.8, color="#4c72b0", label="|e| [cm]")
     if ed is not None:
-        ax2 = ax.twinx()
-        ax2.plot(t, ed, lw=0.8, color="#dd8452", label="|ė| [m/s]")
-        ax2.set_ylabel("|ė| [m/s]", fontsize=8)
-        ax2.tick_params(labelsize=7)
+        ax.plot(t, 100 * ed, lw=0.8, color="#dd8452", label="|ė| [cm/s]")
+    ax.set_ylabel("error", fontsize=8)
+    ax.legend(fontsize=7, loc="upper right", ncol=2, frameon=False)
 
     ax = axes[3]
     for col, style in (("P_hat", "-"), ("V_hat", "-"), ("A_p", "--")):
@@ -153,6 +152,7 @@ def timeline(tel, events: list[Mapping], title: str, path: str) -> str:
     ax.legend(fontsize=7, loc="upper right", ncol=3, frameon=False)
     for a in axes:
         a.tick_params(labelsize=7)
+        a.yaxis.set_major_locator(MaxNLocator(4))
     fig.suptitle(title, fontsize=9)
     fig.subplots_adjust(left=0.09, right=0.91, bottom=0.08, top=0.93, hspace=0.12)
     fig.savefig(path, dpi=DPI)
