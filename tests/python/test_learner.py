@@ -278,3 +278,43 @@ def test_trial_seeds_and_make_learner_and_listen(ref_path):
     h = lr.heard()[0]
     assert h["text"] == "move to the left" and h["samples"] == 50
     assert h["act_start"] == pytest.approx(0.5 + 0.8 + person["reaction_delay_s"])
+
+
+def test_a_real_phrase_read_by_its_own_reader(ref_path):
+    pytest.importorskip("rgc.language")
+    from rgc.sim import make_reader
+
+    t, X = ref_path
+    person = sample_participants(1, seed=5)[0]
+    reader = make_reader(person)
+    assert reader.person.reaction_delay_s == 0.0  # the learner's own delay is the one that counts
+    again = make_reader(person).person  # the same person every time
+    assert again.strength == reader.person.strength and np.array_equal(again.R_bias, reader.person.R_bias)
+    moved = {}
+    for V in (0.0, 1.0):
+        lr, rng = make_learner(person, 0.0, V, t, X, repetitions=1, trial_key=(1,))
+        p = lr.params
+        p.drift_sd_m = 0.0
+        p.tremor_rms_N = 0.0
+        lr = rgc.SimulatedLearner(p, 0.0, V, t, X, repetitions=1, seed=1)
+        silent = rgc.SimulatedLearner(p, 0.0, V, t, X, repetitions=1, seed=1)
+        listen(lr, reader, rng, 0.5, 1.2, "push gently to the right", dt=0.01)
+        start = lr.heard()[0]["act_start"]
+        x1 = x2 = X[0].copy()
+        v1 = v2 = np.zeros(3)
+        F1 = F2 = np.zeros(3)
+        for _ in range(int(6.0 / DT)):
+            tt = lr.time
+            F1 = lr.step(DT, x1, v1, F1)
+            F2 = silent.step(DT, x2, v2, F2)
+            if tt < start - DT / 2:
+                assert np.array_equal(F1, F2)
+            v1 = v1 + DT * (F1 - B * v1) / M
+            x1 = x1 + DT * v1
+            v2 = v2 + DT * (F2 - B * v2) / M
+            x2 = x2 + DT * v2
+        moved[V] = x1 - x2
+    right = np.array([0.0, -1.0, 0.0])  # default user frame: left = +y of base
+    d = moved[1.0]
+    assert d @ right / np.linalg.norm(d) > 0.9
+    assert np.linalg.norm(d) > 5 * np.linalg.norm(moved[0.0])

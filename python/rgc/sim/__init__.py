@@ -1,5 +1,5 @@
 """Simulation: the simulated arm, the simulated learner, trials and their files."""
 # The simulated learner's population and wiring (docs/learner.md); the C++ classes are
 # rgc.SimulatedLearner and rgc.LearnerParams.
-from .learner import listen, make_learner  # noqa: F401
+from .learner import listen, make_learner, make_reader  # noqa: F401
 from .population import DEFAULT_POPULATION, learner_params, sample_participants, trial_seeds  # noqa: F401

@@ -6,6 +6,7 @@ and only that reading (plus onset, duration and text) is handed to the C++ learn
 """
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, Protocol
 
 import numpy as np
@@ -36,12 +37,29 @@ def make_learner(participant: dict[str, Any], P: float, V: float, path_t, path_x
     return learner, reading_rng
 
 
+def make_reader(participant: dict[str, Any], params=None, frame=None):
+    """The participant's own reading of language: a ``rgc.language.LanguageToForce`` for one person.
+
+    The person's strength, tempo and direction bias are drawn once from its ``reading_seed`` (the
+    same person in every trial; trial-to-trial variation comes from the ``rng`` given to
+    :func:`listen`). The person's reaction delay is set to 0 because the learner applies its own
+    ``reaction_delay_s`` (docs/learner.md, L8); counting both would delay it twice. `params` and
+    `frame` are passed to LanguageToForce (phrase-force model parameters, user frame).
+    """
+    from ..language import LanguageToForce, PersonTraits
+
+    base = LanguageToForce(params=params, frame=frame)
+    rng = np.random.default_rng(np.random.SeedSequence([int(participant["reading_seed"]), 0xFFFFFFFF]))
+    person = dataclasses.replace(PersonTraits.sample(rng, base.params), reaction_delay_s=0.0)
+    return LanguageToForce(params=base.params, person=person, frame=frame)
+
+
 def listen(learner: _core.SimulatedLearner, reader: PhraseReader, rng: np.random.Generator, onset: float,
            duration: float, text: str, dt: float = 0.01) -> _core.HearStatus:
     """The learner hears `text` (spoken at `onset` [s] for `duration` [s]).
 
-    Its reading is ``reader.profile(text, dt, rng=rng)``: an N x 3 force profile [N] in the user frame
-    (= base frame by default), which it acts on from onset + duration + its reaction delay.
+    Its reading is ``reader.profile(text, dt, rng=rng)`` (a reader from :func:`make_reader`): an
+    N x 3 force profile [N] in ``base``, which it acts on from onset + duration + its reaction delay.
     """
     profile = np.asarray(reader.profile(text, dt, rng=rng), dtype=float)
     if profile.ndim != 2 or profile.shape[1] != 3:
