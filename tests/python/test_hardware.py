@@ -555,3 +555,29 @@ def test_real_robot_hw_check(robot_ip):
     report = hw_check(URConfig(host=robot_ip), duration_s=2.0)
     assert report["samples"] > 100
     assert math.isfinite(report["force_norm_max_N"])
+
+
+def test_trial_hooks_choose_the_simulator_or_the_robot():
+    import argparse
+
+    import rgc.robots
+    from rgc.cli import UsageError
+
+    p = argparse.ArgumentParser()
+    rgc.robots.add_trial_arguments(p)
+    assert rgc.robots.trial_function(p.parse_args([])) is None  # no robot: the simulator
+    with pytest.raises(UsageError, match="--dry-run needs --robot-ip"):
+        rgc.robots.trial_function(p.parse_args(["--dry-run"]))
+    with pytest.raises(UsageError, match="--robot needs --robot-ip"):
+        rgc.robots.trial_function(p.parse_args(["--robot", "ur5e"]))
+
+
+def test_trial_cli_without_a_robot_is_one_line(tmp_path):
+    out = tmp_path / "trial"
+    p, wall = run_cli("trial", "--condition", "adaptive", "--P", "1", "--V", "1", "--robot", "ur5e",
+                      "--robot-ip", "127.0.0.1", "--out", str(out), timeout=60)
+    assert p.returncode == 2
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ")
+    assert ("pip install 'rgc[ur]'" in lines[0]) or ("no UR robot at 127.0.0.1" in lines[0])
+    assert not out.exists()

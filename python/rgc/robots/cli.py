@@ -76,6 +76,20 @@ def register(subparsers) -> None:
     p.add_argument("--hw-config", metavar="TOML", help="hardware config file (docs/hardware.md)")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.set_defaults(func=cmd_hw_check)
+    if not _study_offers_trial_hook():
+        register_hw_trial(subparsers)
+
+
+def _study_offers_trial_hook() -> bool:
+    """True when rgc.study.cli's ``trial`` calls rgc.robots.add_trial_arguments (then real trials are
+    ``rgc-study trial --robot ...`` and ``hw-trial`` is not needed)."""
+    import importlib
+
+    try:
+        study = importlib.import_module("rgc.study.cli")
+    except ImportError:
+        return False
+    return hasattr(study, "build_trial_parser")
 
 
 def add_trial_arguments(p: argparse.ArgumentParser) -> None:

@@ -138,8 +138,23 @@ class HardwareTrialResult:
 
 def hardware_trial_function(cfg: URConfig, *, dry_run: bool = False, control_factory: Callable | None = None,
                             receive_factory: Callable | None = None, dashboard_factory: Callable | None = None):
-    """A run_trial-compatible callable that runs the trial on the robot of `cfg`."""
+    """A run_trial-compatible callable that runs the trial on the robot of `cfg`.
+
+    Fails early (before the study prepares the trial) with one HardwareError line when ur_rtde is
+    missing, nothing answers at the robot's address, or the controller is not installed.
+    """
+    import importlib.util
+
+    from .ur import RTDE_PORT, _import_ur_rtde, probe
+
     cfg.validate()
+    if receive_factory is None:
+        _import_ur_rtde("rtde_receive")
+        _import_ur_rtde("rtde_control")
+        probe(cfg.host, RTDE_PORT, cfg.connect_timeout_s)
+    if not hasattr(rgc, "GuidanceController") or importlib.util.find_spec("rgc.config") is None:
+        raise HardwareError("this installation of rgc has no guidance controller "
+                            "(rgc.GuidanceController / rgc.config): cannot run a trial")
 
     def run_trial(condition: str, P: int, V: int, seed: int = 0, out: str | None = None,
                   config: dict | None = None) -> HardwareTrialResult:
