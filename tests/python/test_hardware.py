@@ -436,6 +436,20 @@ def test_robot_stop_detected_within_one_period_and_not_resumed(kind, name):
     assert_stopped_after_last_speedl(double)
 
 
+def test_stale_rtde_stream_stops_the_trial():
+    # samples stop arriving after period 10: the safety layer holds for stale_stop_ticks - 1
+    # periods, then latches StaleSensor; no command is sent after that
+    double = URRTDEDouble(stale_from=10)
+    robot = make_robot(double, zero_ft=False)
+    result = run_loop(robot, constant_tick([0.01, 0, 0, 0, 0, 0]), max_periods=100)
+    assert result.reason == "fault"
+    (fault,) = [e for e in result.events if e["type"] == "fault"]
+    assert fault["fault"] == "StaleSensor"
+    stale_ticks = rgc.SafetyParams().stale_stop_ticks
+    assert len(speedl_args(double)) == 11 + stale_ticks - 1
+    assert_stopped_after_last_speedl(double)
+
+
 def test_protective_stop_state_flags():
     double = URRTDEDouble(protective_stop_at=1)
     robot = make_robot(double)

@@ -43,6 +43,8 @@ class URRTDEDouble:
       protective_stop_at / emergency_stop_at: period index (count of ``waitPeriod`` calls) at which
         the robot enters that safety mode (motion stops, the control script stops).
       disconnect_at: period index from which the receive getters raise RuntimeError (lost link).
+      stale_from: period index from which the receive interface stops getting new samples (its
+        time stamp and values freeze, as when the RTDE stream stalls).
       unreachable: the constructors raise RuntimeError as ur_rtde does without a robot.
       tcp_offset: what ``getTCPOffset`` reports.
       realtime: ``waitPeriod`` sleeps to the period's deadline like ur_rtde (else returns at once).
@@ -60,6 +62,7 @@ class URRTDEDouble:
         protective_stop_at: int | None = None,
         emergency_stop_at: int | None = None,
         disconnect_at: int | None = None,
+        stale_from: int | None = None,
         unreachable: bool = False,
         tcp_offset: Sequence[float] = (0.0,) * 6,
         realtime: bool = False,
@@ -76,6 +79,7 @@ class URRTDEDouble:
         self.protective_stop_at = protective_stop_at
         self.emergency_stop_at = emergency_stop_at
         self.disconnect_at = disconnect_at
+        self.stale_from = stale_from
         self.unreachable = unreachable
         self.tcp_offset = [float(v) for v in tcp_offset]
         self.realtime = realtime
@@ -118,10 +122,12 @@ class URRTDEDouble:
     def advance(self) -> None:
         """One robot period: integrate the twist, then apply faults and the watchdog."""
         dt = self.period
+        self.periods += 1
+        if self.stale_from is not None and self.periods > self.stale_from:
+            return  # the stream stalled: nothing the receive interface reports changes any more
         for i in range(6):
             self.pose[i] += self.twist[i] * dt
         self.t += dt
-        self.periods += 1
         if self.protective_stop_at is not None and self.periods >= self.protective_stop_at:
             self._halt(SAFETY_PROTECTIVE_STOP)
         if self.emergency_stop_at is not None and self.periods >= self.emergency_stop_at:
