@@ -318,3 +318,24 @@ def test_a_real_phrase_read_by_its_own_reader(ref_path):
     d = moved[1.0]
     assert d @ right / np.linalg.norm(d) > 0.9
     assert np.linalg.norm(d) > 5 * np.linalg.norm(moved[0.0])
+
+
+def test_drift_is_ornstein_uhlenbeck_with_the_set_sd_and_time(ref_path):
+    # P = 0, nothing heard, hand held on the remembered path: x_int - x_mem - b = w + o with
+    # o = o0 exp(-t / forget_tau) (Eq. L6), negligible after 12 forget times; what is left is w (L7).
+    t, X = ref_path
+    p = rgc.LearnerParams()
+    p.tremor_rms_N = 0.0
+    p.drift_sd_m, p.drift_tau_s, p.bias_m = 0.01, 2.0, [0.005, 0.0, 0.0]
+    dt, n = 0.01, 40000
+    lr = rgc.SimulatedLearner(p, 0.0, 0.0, t, X, repetitions=200, seed=21)
+    w = np.empty((n, 3))
+    for k in range(n):
+        pm, vm = lr.memory_at(lr.time)
+        lr.step(dt, pm, vm, None)
+        w[k] = lr.output.x_intent - lr.output.x_memory - p.bias_m
+    w = w[int(12 * p.forget_tau_s / dt):]
+    assert w.std(axis=0) == pytest.approx([p.drift_sd_m] * 3, rel=0.2)
+    lag = int(p.drift_tau_s / dt)
+    rho = np.mean([np.corrcoef(w[:-lag, i], w[lag:, i])[0, 1] for i in range(3)])
+    assert rho == pytest.approx(np.exp(-1.0), abs=0.12)
