@@ -162,7 +162,8 @@ def analyze(out_dir: str, progress: Callable[[int, int], None] | None = None,
         summary_figs = _figures.summary_figures(pv, fig_dir)
         timelines = [_figures.timeline(*t) for t in tasks]
     summary = _summary(metrics)
-    path = _report.build(out_dir, rows, hyps, summary_figs, timelines, _hyp.ablation_notes(pv), summary)
+    path = _report.build(out_dir, rows, hyps, summary_figs, timelines, _hyp.ablation_notes(pv), summary,
+                         metrics)
     return {"metrics": metrics, "tables": rows, "hypotheses": hyps, "report": path, "summary": summary}
 
 
@@ -180,7 +181,7 @@ def report(out_dir: str) -> str:
     pv, rows, hyps = _write_tables(out_dir, metrics, cfg)
     summary_figs, timelines = _existing_figures(os.path.join(out_dir, "figures"))
     return _report.build(out_dir, rows, hyps, summary_figs, timelines, _hyp.ablation_notes(pv),
-                         _summary(metrics))
+                         _summary(metrics), metrics)
 
 
 def load_hypotheses(out_dir: str) -> list[dict]:

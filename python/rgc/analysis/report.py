@@ -62,8 +62,27 @@ def hypotheses_html(hyps: list[Mapping[str, Any]]) -> str:
     return "\n".join(out)
 
 
+def completion_html(metrics: pd.DataFrame | None) -> str:
+    """Share of trials that completed the exercise, per condition and regime."""
+    if metrics is None or metrics.empty:
+        return ""
+    done = metrics[metrics["metric"] == "completed"]
+    if done.empty:
+        return ""
+    g = done.groupby(["condition", "P", "V"])["value"].agg(["mean", "count"]).reset_index()
+    order = ["verbal_only", "physical_only", "baseline", "adaptive", "adaptive_oracle", "adaptive_fixed"]
+    g["k"] = g["condition"].map({c: i for i, c in enumerate(order)})
+    rows = "".join(f"<tr><td>{escape(str(r.condition))}</td><td>({r.P},{r.V})</td><td>{100 * r.mean:.0f}%</td>"
+                   f"<td>{r.count}</td></tr>" for r in g.sort_values(["k", "P", "V"]).itertuples(index=False))
+    return ("<h3>Completion</h3><p class='small'>Trials that finished every repetition before the time "
+            "limit; the others count in completion time with the limit itself.</p><table><thead><tr>"
+            "<th>Condition</th><th>Regime (P,V)</th><th>completed</th><th>trials</th></tr></thead>"
+            f"<tbody>{rows}</tbody></table>")
+
+
 def build(out_dir: str, table_rows: pd.DataFrame, hyps: list[Mapping[str, Any]], figures: list[str],
-          timelines: list[str], ablation_notes: list[str], summary: Mapping[str, Any]) -> str:
+          timelines: list[str], ablation_notes: list[str], summary: Mapping[str, Any],
+          metrics: pd.DataFrame | None = None) -> str:
     """Write DIR/report.html and return its path."""
     manifest = {}
     mpath = os.path.join(out_dir, "manifest.json")
@@ -99,6 +118,7 @@ def build(out_dir: str, table_rows: pd.DataFrame, hyps: list[Mapping[str, Any]],
         "p = two-tailed paired t-test; * p&lt;0.05, ** p&lt;0.01, *** p&lt;0.001. "
         "Median force is the robot's ‖U_p‖; the ratio rule is in docs/study.md.</p>",
         _tables.to_html(table_rows),
+        completion_html(metrics),
         "<h2>Figures</h2>",
     ]
     html += [_img(p) for p in figures]
