@@ -34,8 +34,10 @@ constexpr int kMaxObservationDim = 6;
 using ObsVec = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxObservationDim, 1>;
 using ObsMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxObservationDim, kMaxObservationDim>;
 
-/// Parameters of the compliance filter. Matrices are indexed [from][to] in rgc's state order
-/// (compliance_state.hpp) after `labeling` has been applied by `validate()`/the loaders.
+/// Parameters of the compliance filter. `a`, `b`, `c` hold Tables 3-5 as printed (rows X_{t-1},
+/// columns X_t) and are read under `labeling`: the estimator converts them to rgc's state order
+/// (compliance_state.hpp) at construction, see `table_to_rgc_order`. `mean` and `covariance`
+/// are always in rgc's state order.
 struct EstimatorParams {
   double rate_hz = 100.0;                 ///< [Hz] filter rate, independent of the control rate
   /// [s] the step the transition tables were learned at; the transition matrix is rescaled to
@@ -61,6 +63,12 @@ struct EstimatorParams {
   void validate() const;
   int observation_dim() const noexcept { return features == ObservationFeatures::ErrorVector ? 6 : 3; }
 };
+
+/// A 4x4 table as printed (rows X_{t-1}, columns X_t) -> [from][to] in rgc's state order. Paper:
+/// the printed labels (0,0), (0,1), (1,0), (1,1) are rgc's order (identity). Prototype: printed
+/// row/column r is the prototype's state r, (0,0), (1,0), (0,1), (1,1), so rows and columns 1 and
+/// 2 swap.
+Mat4 table_to_rgc_order(const Mat4& printed, TableLabeling labeling) noexcept;
 
 /// Inputs of one estimator call (from the control tick).
 struct EstimatorInput {
@@ -89,6 +97,12 @@ class ComplianceEstimator {
   double P_hat() const noexcept { return P_hat_; }  ///< Eq. (20) (smoothed if configured)
   double V_hat() const noexcept { return V_hat_; }  ///< Eq. (21) (smoothed if configured)
   const EstimatorParams& params() const noexcept { return params_; }
+  /// log pi (rgc state order); finite entries unless a state's probability is exactly zero.
+  const Eigen::Vector4d& log_belief() const noexcept { return log_belief_; }
+  /// Filter steps dropped by `advance` because more than kMaxStepsPerAdvance were due at once.
+  long dropped_steps() const noexcept { return dropped_steps_; }
+  /// At most this many filter steps run in one `advance` call.
+  static constexpr int kMaxStepsPerAdvance = 4;
 
   /// The 4x4 transition matrix [from][to] for these inputs and step (rows sum to 1).
   Mat4 transition_matrix(double dt, const EstimatorInput& in) const noexcept;
@@ -97,7 +111,10 @@ class ComplianceEstimator {
 
  private:
   EstimatorParams params_;
+  Mat4 a_, b_, c_;  // Tables 3-5 in rgc's state order [from][to]
+  Eigen::Vector4d log_belief_;
   Eigen::Vector4d belief_;
+  long dropped_steps_ = 0;
   double P_hat_ = 0.5, V_hat_ = 0.5;
   double accumulator_ = 0.0;
   // Precomputed per state: Cholesky factor of Sigma (at the reference dt) and log-normalizer.

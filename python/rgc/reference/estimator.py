@@ -1,0 +1,121 @@
+"""NumPy oracle of the Bayesian compliance filter (Sec. 4.7, Eqs. 15-21, 60-61, 63).
+
+Written directly from the equations, in probability space: softmax transitions, the rescaled
+transition T^(dt / transition_dt_s) through an eigen-decomposition (the C++ core uses a matrix
+log/exp instead), Chapman-Kolmogorov prediction, Gaussian likelihoods from SciPy and Bayes' rule.
+The only numerical care is subtracting the largest log-likelihood before exponentiating, so the
+posterior stays representable. State order: rgc's, (0,0), (0,1), (1,0), (1,1) (index 2 P + V).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.stats import multivariate_normal
+
+#: prototype state index r -> rgc index ((0,0), (1,0), (0,1), (1,1) -> 0, 2, 1, 3)
+PROTOTYPE_TO_RGC = np.array([0, 2, 1, 3])
+
+
+def table_to_rgc_order(printed, labeling: str) -> np.ndarray:
+    """A printed 4x4 table (rows X_{t-1}, cols X_t) -> [from][to] in rgc order."""
+    printed = np.asarray(printed, dtype=float)
+    if labeling == "paper":
+        return printed.copy()
+    out = np.empty((4, 4))
+    out[np.ix_(PROTOTYPE_TO_RGC, PROTOTYPE_TO_RGC)] = printed
+    return out
+
+
+@dataclass
+class OracleParams:
+    """The estimator's parameters as plain NumPy (see rgc.EstimatorParams)."""
+
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+    mean: list
+    covariance: list
+    features: str = "error_vector"  # or "log_norms"
+    labeling: str = "paper"  # or "prototype"
+    transition_input: str = "wrench_norms"  # or "prototype"
+    rate_hz: float = 100.0
+    transition_dt_s: float = 0.01
+    cov_scale_ref_dt: float = 0.0
+    output_smoothing_rate: float = 0.0
+
+    @classmethod
+    def of(cls, p) -> "OracleParams":
+        """From an rgc.EstimatorParams."""
+        import rgc
+
+        return cls(
+            a=np.array(p.a), b=np.array(p.b), c=np.array(p.c),
+            mean=[np.array(m) for m in p.mean], covariance=[np.array(S) for S in p.covariance],
+            features="error_vector" if p.features == rgc.ObservationFeatures.ErrorVector else "log_norms",
+            labeling="paper" if p.labeling == rgc.TableLabeling.Paper else "prototype",
+            transition_input="wrench_norms" if p.transition_input == rgc.TransitionInput.WrenchNorms else "prototype",
+            rate_hz=p.rate_hz, transition_dt_s=p.transition_dt_s, cov_scale_ref_dt=p.cov_scale_ref_dt,
+            output_smoothing_rate=p.output_smoothing_rate)
+
+
+def fractional_power(T: np.ndarray, r: float, stochastic: bool = True) -> np.ndarray:
+    """T^r = V diag(lambda^r) V^-1 (principal branch). With `stochastic`, projected to a
+    row-stochastic matrix (negative entries to 0, rows renormalized): a fractional power of a
+    stochastic matrix need not be stochastic (the embedding problem)."""
+    if abs(r - 1.0) <= 1e-12:
+        return T.copy()
+    w, V = np.linalg.eig(T)
+    out = np.real(V @ np.diag(w.astype(complex) ** r) @ np.linalg.inv(V))
+    if not stochastic:
+        return out
+    out[out < 0] = 0.0
+    return out / out.sum(axis=1, keepdims=True)
+
+
+@dataclass
+class FilterOracle:
+    params: OracleParams
+    belief: np.ndarray = field(default_factory=lambda: np.full(4, 0.25))
+    P_hat: float = 0.5
+    V_hat: float = 0.5
+
+    def transition_matrix(self, dt, U_p_prev, U_v_prev, speaking=False) -> np.ndarray:
+        p = self.params
+        a, b, c = (table_to_rgc_order(m, p.labeling) for m in (p.a, p.b, p.c))
+        if p.transition_input == "wrench_norms":
+            u1, u2 = np.linalg.norm(U_p_prev), np.linalg.norm(U_v_prev)  # Eq. (60)
+        else:
+            u1, u2 = 0.2 * np.linalg.norm(U_p_prev), float(speaking)
+        eta = a * u1 + b * u2 + c
+        T = np.exp(eta) / np.exp(eta).sum(axis=1, keepdims=True)  # Eq. (61), rows = X_{t-1}
+        return fractional_power(T, dt / p.transition_dt_s)
+
+    def observation(self, e, ed, F_h, U_v_prev) -> np.ndarray:
+        if self.params.features == "error_vector":
+            return np.concatenate([e, ed])  # Eq. (15)
+        return np.log(np.array([np.linalg.norm(e), np.linalg.norm(ed),
+                                np.linalg.norm(np.asarray(F_h) - np.asarray(U_v_prev))]) + 1e-10)
+
+    def log_likelihoods(self, dt, e, ed, F_h, U_v_prev) -> np.ndarray:
+        p = self.params
+        z = self.observation(e, ed, F_h, U_v_prev)
+        k = p.cov_scale_ref_dt / dt if p.cov_scale_ref_dt > 0 else 1.0
+        return np.array([multivariate_normal(p.mean[i], k * p.covariance[i]).logpdf(z) for i in range(4)])  # Eq. (63)
+
+    def step(self, dt, e, ed, F_h, U_p_prev, U_v_prev, speaking=False):
+        T = self.transition_matrix(dt, U_p_prev, U_v_prev, speaking)
+        prior = self.belief @ T  # Eqs. (17)-(18): sum over X_{t-1}
+        ll = self.log_likelihoods(dt, e, ed, F_h, U_v_prev)
+        lik = np.exp(ll - ll.max())
+        post = lik * prior
+        self.belief = post / post.sum()  # Eq. (19)
+        P_raw = self.belief[2] + self.belief[3]  # Eq. (20)
+        V_raw = self.belief[1] + self.belief[3]  # Eq. (21)
+        if self.params.output_smoothing_rate > 0:
+            alpha = 1.0 - np.exp(-self.params.output_smoothing_rate * dt)
+            self.P_hat += alpha * (P_raw - self.P_hat)
+            self.V_hat += alpha * (V_raw - self.V_hat)
+        else:
+            self.P_hat, self.V_hat = P_raw, V_raw
+        return self.belief

@@ -1,0 +1,221 @@
+"""rgc.ComplianceEstimator against the NumPy oracle written from Eqs. (15)-(21), (60)-(63)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import rgc
+from rgc.reference.estimator import FilterOracle, OracleParams, fractional_power, table_to_rgc_order
+
+
+def random_input(rng, scale=1.0):
+    return dict(e=rng.normal(0, 0.03 * scale, 3), ed=rng.normal(0, 0.05 * scale, 3), F_h=rng.normal(0, 3, 3),
+                U_p_prev=rng.normal(0, 1.5, 3), U_v_prev=rng.normal(0, 0.5, 3), speaking=bool(rng.random() < 0.3))
+
+
+@pytest.mark.parametrize("which", ["paper", "prototype"])
+def test_filter_matches_numpy_oracle_on_random_sequences(which):
+    params = getattr(rgc.EstimatorParams, f"{which}_defaults")()
+    rng = np.random.default_rng(42)
+    for seq in range(5):
+        est = rgc.ComplianceEstimator(params)
+        oracle = FilterOracle(OracleParams.of(params))
+        for k in range(300):
+            dt = float(rng.choice([0.01, 0.002, 0.004, 0.013]))  # r != 1 exercises T^(dt/0.01)
+            inp = random_input(rng, scale=float(rng.choice([0.3, 1.0, 3.0])))
+            est.filter_step(dt, rgc.EstimatorInput(**inp))
+            oracle.step(dt, **inp)
+            np.testing.assert_allclose(est.belief, oracle.belief, atol=1e-9, rtol=0)
+            assert est.P_hat == pytest.approx(oracle.P_hat, abs=1e-9)
+            assert est.V_hat == pytest.approx(oracle.V_hat, abs=1e-9)
+
+
+def test_likelihoods_and_transitions_match_oracle():
+    for params in (rgc.EstimatorParams.paper_defaults(), rgc.EstimatorParams.prototype_defaults()):
+        est = rgc.ComplianceEstimator(params)
+        oracle = FilterOracle(OracleParams.of(params))
+        rng = np.random.default_rng(0)
+        for _ in range(50):
+            inp = random_input(rng)
+            dt = float(rng.uniform(0.001, 0.03))
+            x = rgc.EstimatorInput(**inp)
+            np.testing.assert_allclose(est.log_likelihoods(dt, x),
+                                       oracle.log_likelihoods(dt, inp["e"], inp["ed"], inp["F_h"], inp["U_v_prev"]),
+                                       rtol=1e-12, atol=1e-9)
+            T = est.transition_matrix(dt, x)
+            np.testing.assert_allclose(T, oracle.transition_matrix(dt, inp["U_p_prev"], inp["U_v_prev"], inp["speaking"]),
+                                       atol=1e-11)
+            np.testing.assert_allclose(T.sum(axis=1), 1.0, atol=1e-14)
+
+
+def test_rescaling_two_half_steps_equal_one_full_step():
+    est = rgc.ComplianceEstimator(rgc.EstimatorParams.paper_defaults())
+    rng = np.random.default_rng(5)
+    cases = {"embeddable": 0, "projected": 0}
+    for _ in range(60):
+        x = rgc.EstimatorInput(**random_input(rng))
+        full = est.transition_matrix(0.01, x)  # dt = transition_dt_s: the softmax itself
+        half = est.transition_matrix(0.005, x)
+        np.testing.assert_allclose(half.sum(axis=1), 1.0, atol=1e-14)
+        assert half.min() >= 0.0
+        exact = fractional_power(full, 0.5, stochastic=False)
+        np.testing.assert_allclose(exact @ exact, full, atol=1e-12)  # the oracle's own root
+        negative_mass = -exact[exact < 0].sum()
+        if negative_mass == 0.0:
+            cases["embeddable"] += 1
+            np.testing.assert_allclose(half, exact, atol=1e-12)
+            np.testing.assert_allclose(half @ half, full, atol=1e-12)
+        else:
+            # the exact root is not stochastic: rgc projects it (clamp + renormalize); the
+            # two-half-step product then differs from one full step by about that mass
+            cases["projected"] += 1
+            assert np.abs(half @ half - full).max() <= 4 * negative_mass + 1e-12
+        np.testing.assert_allclose(est.transition_matrix(0.02, x), full @ full, atol=1e-12)
+        # against the eigen-decomposition power of the oracle (same projection)
+        np.testing.assert_allclose(est.transition_matrix(0.0037, x), fractional_power(full, 0.37), atol=1e-11)
+    assert cases["embeddable"] > 0 and cases["projected"] > 0, cases
+
+
+def test_no_underflow_on_extreme_observations():
+    for params in (rgc.EstimatorParams.paper_defaults(), rgc.EstimatorParams.prototype_defaults()):
+        est = rgc.ComplianceEstimator(params)
+        for e, ed in [(10.0, 100.0), (1e-30, 1e-30), (1e3, 0.0), (1e160, 1e160)]:
+            for _ in range(20):
+                est.filter_step(0.01, rgc.EstimatorInput(e=[e, 0, 0], ed=[0, ed, 0], F_h=[1e4, 0, 0],
+                                                         U_p_prev=[50.0, 0, 0], U_v_prev=[0, 0, 20.0]))
+                b = est.belief
+                assert np.all(np.isfinite(b)) and np.all(b >= 0) and b.sum() == pytest.approx(1.0, abs=1e-14)
+                assert np.all(np.isfinite(est.log_belief))
+        # a huge error vector is still informative: the widest state wins
+        est.reset()
+        est.filter_step(0.01, rgc.EstimatorInput(e=[10.0, 0, 0], ed=[10.0, 0, 0]))
+        widest = int(np.argmax([np.trace(np.array(S)) for S in params.covariance]))
+        assert int(np.argmax(est.belief)) == widest
+
+
+def test_non_finite_input_leaves_belief_unchanged():
+    est = rgc.ComplianceEstimator(rgc.EstimatorParams.paper_defaults())
+    est.filter_step(0.01, rgc.EstimatorInput(e=[0.01, 0, 0]))
+    before = est.belief.copy()
+    est.filter_step(0.01, rgc.EstimatorInput(e=[np.nan, 0, 0]))
+    np.testing.assert_array_equal(est.belief, before)
+
+
+def stream(params, state, U, n=3000, seed=3):
+    """Observations drawn from state `state`'s own Gaussian (at the filter step's covariance)."""
+    est = rgc.ComplianceEstimator(params)
+    rng = np.random.default_rng(seed)
+    dt = 1.0 / params.rate_hz
+    k = params.cov_scale_ref_dt / dt if params.cov_scale_ref_dt > 0 else 1.0
+    mu, S = np.asarray(params.mean[state]), k * np.asarray(params.covariance[state])
+    P, V = [], []
+    for _ in range(n):
+        z = rng.multivariate_normal(mu, S)
+        if params.features == rgc.ObservationFeatures.ErrorVector:
+            inp = rgc.EstimatorInput(e=z[:3], ed=z[3:], U_p_prev=[U, 0, 0], U_v_prev=[0, U, 0])
+        else:  # realize the three log-norms exactly
+            inp = rgc.EstimatorInput(e=[np.exp(z[0]), 0, 0], ed=[0, np.exp(z[1]), 0],
+                                     F_h=[0, U, np.exp(z[2])], U_p_prev=[U, 0, 0], U_v_prev=[0, U, 0])
+        est.filter_step(dt, inp)
+        P.append(est.P_hat)
+        V.append(est.V_hat)
+    return np.mean(P[n // 2:]), np.mean(V[n // 2:])
+
+
+@pytest.mark.parametrize("U", [0.0, 1.0, 2.0])  # [N], the range of |U_p|, |U_v| of the paper's gains
+def test_P_hat_rises_for_physically_and_V_hat_for_verbally_compliant_streams(U):
+    params = rgc.EstimatorParams.paper_defaults()
+    assert params.labeling == rgc.TableLabeling.Paper  # the default labeling
+    P, V = stream(params, rgc.COMPLIANCE_STATES.index("(1,0)"), U)
+    assert P > 0.7 and V < 0.3
+    P, V = stream(params, rgc.COMPLIANCE_STATES.index("(0,1)"), U)
+    assert V > 0.7 and P < 0.3
+    P, V = stream(params, rgc.COMPLIANCE_STATES.index("(1,1)"), U)
+    assert P > 0.8 and V > 0.8
+    P, V = stream(params, rgc.COMPLIANCE_STATES.index("(0,0)"), U)
+    assert P < 0.2 and V < 0.2
+
+
+def test_labeling_option_permutes_the_tables():
+    a = np.arange(16.0).reshape(4, 4)
+    b = rgc.table_to_rgc_order(a, rgc.TableLabeling.Prototype)
+    np.testing.assert_array_equal(b, table_to_rgc_order(a, "prototype"))
+    np.testing.assert_array_equal(rgc.table_to_rgc_order(a, rgc.TableLabeling.Paper), a)
+    # prototype row 1 is (1,0) = rgc index 2; prototype column 2 is (0,1) = rgc index 1
+    assert b[2, 1] == a[1, 2] and b[1, 2] == a[2, 1] and b[0, 3] == a[0, 3] and b[1, 1] == a[2, 2]
+    p = rgc.EstimatorParams.paper_defaults()
+    x = rgc.EstimatorInput(U_p_prev=[3.0, 0, 0], U_v_prev=[0, 1.0, 0])
+    T_paper = rgc.ComplianceEstimator(p).transition_matrix(0.01, x)
+    p.labeling = rgc.TableLabeling.Prototype
+    T_proto = rgc.ComplianceEstimator(p).transition_matrix(0.01, x)
+    perm = [0, 2, 1, 3]
+    np.testing.assert_allclose(T_proto, T_paper[np.ix_(perm, perm)], atol=1e-15)
+
+
+def test_advance_runs_the_filter_at_its_own_rate():
+    params = rgc.EstimatorParams.paper_defaults()
+    a, b = rgc.ComplianceEstimator(params), rgc.ComplianceEstimator(params)
+    rng = np.random.default_rng(9)
+    ran = 0
+    for k in range(500):  # 1 s at 500 Hz
+        inp = rgc.EstimatorInput(**random_input(rng))
+        if a.advance(0.002, inp):
+            ran += 1
+            b.filter_step(0.01, inp)
+    assert ran == 100
+    np.testing.assert_array_equal(a.belief, b.belief)
+    a.advance(1.0, rgc.EstimatorInput())  # 100 steps due at once: 4 run, 96 dropped
+    assert a.dropped_steps == 100 - rgc.ComplianceEstimator.kMaxStepsPerAdvance if hasattr(
+        rgc.ComplianceEstimator, "kMaxStepsPerAdvance") else a.dropped_steps == 96
+
+
+def test_paper_defaults_match_the_documented_gaussians():
+    p = rgc.EstimatorParams.paper_defaults()
+    proto = rgc.EstimatorParams.prototype_defaults()
+    # E[log |e|] of N(0, s^2 I3) by Monte Carlo equals the prototype's log-norm mean of the state
+    rng = np.random.default_rng(1)
+    for i in range(4):
+        S = np.asarray(p.covariance[i])
+        e = rng.multivariate_normal(np.zeros(6), S, size=200000)
+        assert np.mean(np.log(np.linalg.norm(e[:, :3], axis=1))) == pytest.approx(proto.mean[i][0], abs=0.01)
+        assert np.mean(np.log(np.linalg.norm(e[:, 3:], axis=1))) == pytest.approx(proto.mean[i][1], abs=0.01)
+    # the prototype's (1,0) state (its index 1) sits at rgc index 2
+    assert proto.mean[2][0] == pytest.approx(-3.478) and proto.mean[1][0] == pytest.approx(-3.454)
+    assert proto.covariance[2][0, 0] == pytest.approx(1.987)
+
+
+def test_validate_names_the_field():
+    p = rgc.EstimatorParams.paper_defaults()
+    p.rate_hz = 0.0
+    with pytest.raises(rgc.ConfigError, match="rate_hz"):
+        p.validate()
+    p = rgc.EstimatorParams.paper_defaults()
+    cov = p.covariance
+    cov[1] = -np.eye(6)
+    p.covariance = cov
+    with pytest.raises(rgc.ConfigError, match=r"covariance\[1\] \(state \(0,1\)\) is not positive definite"):
+        rgc.ComplianceEstimator(p)
+    p = rgc.EstimatorParams.paper_defaults()
+    m = p.mean
+    m[3] = np.zeros(3)
+    p.mean = m
+    with pytest.raises(rgc.ConfigError, match=r"mean\[3\].*must have 6 entries"):
+        p.validate()
+    m[3] = np.array([0, 0, np.nan, 0, 0, 0])
+    p.mean = m
+    with pytest.raises(rgc.ConfigError, match=r"mean\[3\].*non-finite"):
+        p.validate()
+    p = rgc.EstimatorParams.paper_defaults()
+    a = p.a
+    a[0, 1] = np.inf
+    p.a = a
+    with pytest.raises(rgc.ConfigError, match=r"estimator\.a\[0\]\[1\]"):
+        p.validate()
+    with pytest.raises(rgc.ConfigError, match="4x4"):
+        p.b = np.zeros((3, 4))
+    p = rgc.EstimatorParams.paper_defaults()
+    cov = p.covariance
+    cov[0][0, 1] = 1e-3
+    p.covariance = cov
+    with pytest.raises(rgc.ConfigError, match="not symmetric"):
+        p.validate()
