@@ -485,6 +485,16 @@ def test_orientation_hold_turns_back_to_the_start():
     assert ur.orientation_hold(ur.quat_from_rotvec([0.1, 0.2, 0.3]), [0.1, 0.2, 0.3], 1.0) == pytest.approx((0, 0, 0))
 
 
+def test_orientation_hold_is_the_simulated_arms_law():
+    # the same law as rgc::orientation_hold_rate (the simulated arm's speedL), from the C++ side
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        r0, r = rng.normal(0, 1.2, 3), rng.normal(0, 1.2, 3)
+        R0, R = Rotation.from_rotvec(r0).as_matrix(), Rotation.from_rotvec(r).as_matrix()
+        w = ur.orientation_hold(ur.quat_from_rotvec(r0), r, 1.5)
+        assert np.allclose(w, rgc.orientation_hold_rate(R0, R, 1.5), atol=1e-9)
+
+
 # ------------------------------------------------------------------------------------------------
 # hw-check and the CLI
 # ------------------------------------------------------------------------------------------------
@@ -595,3 +605,4 @@ def test_trial_cli_without_a_robot_is_one_line(tmp_path):
     assert len(lines) == 1 and lines[0].startswith("error: ")
     assert ("pip install 'rgc[ur]'" in lines[0]) or ("no UR robot at 127.0.0.1" in lines[0])
     assert not out.exists()
+
