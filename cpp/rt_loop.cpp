@@ -1,0 +1,391 @@
+#include "rgc/rt_loop.hpp"
+
+#include <algorithm>
+#include <cerrno>
+#include <cmath>
+#include <ctime>
+
+#include <alloca.h>
+#include <pthread.h>
+#include <sched.h>
+#include <sys/mman.h>
+
+#include "rgc/error.hpp"
+
+namespace rgc {
+
+// ---- clocks -------------------------------------------------------------------------------------
+
+Nanoseconds MonotonicClock::now() noexcept {
+  timespec ts{};
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return Nanoseconds(static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec);
+}
+
+void MonotonicClock::sleep_until(Nanoseconds t) noexcept {
+  timespec ts{};
+  ts.tv_sec = static_cast<time_t>(t.count() / 1'000'000'000);
+  ts.tv_nsec = static_cast<long>(t.count() % 1'000'000'000);
+  // An absolute deadline: a signal (EINTR) resumes towards the same instant, so no drift.
+  while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
+  }
+}
+
+// ---- histogram ----------------------------------------------------------------------------------
+
+LatencyHistogram::LatencyHistogram(Nanoseconds resolution) noexcept
+    : resolution_(resolution.count() > 0 ? resolution : Nanoseconds(1)) {
+  reset();
+}
+
+void LatencyHistogram::reset() noexcept {
+  std::fill(std::begin(bins_), std::end(bins_), 0);
+  count_ = 0;
+  min_ = max_ = Nanoseconds(0);
+  sum_ns_ = 0.0;
+}
+
+int LatencyHistogram::bin_index(Nanoseconds v) const noexcept {
+  const std::int64_t u = std::max<std::int64_t>(0, v.count()) / resolution_.count();
+  if (u < kLinearBins) return static_cast<int>(u);
+  const int e = 63 - __builtin_clzll(static_cast<unsigned long long>(u));  // floor(log2 u) >= 10
+  const int sub = static_cast<int>((u >> (e - 6)) & (kSubBins - 1));
+  const int idx = kLinearBins + (e - 10) * kSubBins + sub;
+  return std::min(idx, kBins - 1);
+}
+
+Nanoseconds LatencyHistogram::bin_lower(int i) const noexcept {
+  if (i < kLinearBins) return resolution_ * i;
+  const int e = 10 + (i - kLinearBins) / kSubBins, sub = (i - kLinearBins) % kSubBins;
+  return resolution_ * (static_cast<std::int64_t>(kSubBins + sub) << (e - 6));
+}
+
+Nanoseconds LatencyHistogram::bin_upper(int i) const noexcept {
+  if (i < kLinearBins) return resolution_ * (i + 1);
+  const int e = 10 + (i - kLinearBins) / kSubBins, sub = (i - kLinearBins) % kSubBins;
+  return resolution_ * (static_cast<std::int64_t>(kSubBins + sub + 1) << (e - 6));
+}
+
+void LatencyHistogram::record(Nanoseconds v) noexcept {
+  if (v.count() < 0) v = Nanoseconds(0);
+  ++bins_[bin_index(v)];
+  if (count_ == 0 || v < min_) min_ = v;
+  if (count_ == 0 || v > max_) max_ = v;
+  ++count_;
+  sum_ns_ += static_cast<double>(v.count());
+}
+
+void LatencyHistogram::merge(const LatencyHistogram& o) noexcept {
+  if (o.count_ == 0) return;
+  for (int i = 0; i < kBins; ++i) bins_[i] += o.bins_[i];
+  min_ = count_ ? std::min(min_, o.min_) : o.min_;
+  max_ = count_ ? std::max(max_, o.max_) : o.max_;
+  count_ += o.count_;
+  sum_ns_ += o.sum_ns_;
+}
+
+Nanoseconds LatencyHistogram::percentile(double p) const noexcept {
+  if (count_ == 0) return Nanoseconds(0);
+  if (!(p > 0.0)) return min_;
+  if (p >= 100.0) return max_;
+  const auto rank = static_cast<std::uint64_t>(std::ceil(p / 100.0 * static_cast<double>(count_)));
+  std::uint64_t seen = 0;
+  for (int i = 0; i < kBins; ++i) {
+    seen += bins_[i];
+    if (seen >= rank) return std::min(std::max(bin_upper(i), min_), max_);
+  }
+  return max_;
+}
+
+// ---- events -------------------------------------------------------------------------------------
+
+LoopEvent LoopEvent::make_utterance(const char* text, double onset, double duration, std::uint16_t words,
+                                    std::uint8_t category) noexcept {
+  LoopEvent e = make(LoopEventKind::Utterance);
+  e.utterance.onset = onset;
+  e.utterance.duration = duration;
+  e.utterance.words = words;
+  e.utterance.category = category;
+  if (text != nullptr) {
+    std::size_t n = 0;
+    while (n + 1 < sizeof(e.utterance.text) && text[n] != '\0') ++n;
+    std::memcpy(e.utterance.text, text, n);
+    e.utterance.text[n] = '\0';
+  }
+  return e;
+}
+
+LoopEvent LoopEvent::make_parameter(const char* name, const double* values, int n) noexcept {
+  LoopEvent e = make(LoopEventKind::Parameter);
+  if (name != nullptr) {
+    std::size_t k = 0;
+    while (k + 1 < sizeof(e.parameter.name) && name[k] != '\0') ++k;
+    std::memcpy(e.parameter.name, name, k);
+    e.parameter.name[k] = '\0';
+  }
+  const int m = std::max(0, std::min(n, 9));
+  e.parameter.size = static_cast<std::uint8_t>(m);
+  for (int i = 0; i < m; ++i) e.parameter.values[i] = values[i];
+  return e;
+}
+
+// ---- params -------------------------------------------------------------------------------------
+
+void RealtimeLoopParams::validate() const {
+  if (period.count() < 10'000 || period.count() > 1'000'000'000) {
+    throw ConfigError("RealtimeLoopParams.period = " + std::to_string(period.count()) +
+                      " ns: must be between 10 us and 1 s");
+  }
+  if (max_consecutive_overruns < 1) {
+    throw ConfigError("RealtimeLoopParams.max_consecutive_overruns = " + std::to_string(max_consecutive_overruns) +
+                      ": must be >= 1");
+  }
+  if (priority < 1 || priority > 99) {
+    throw ConfigError("RealtimeLoopParams.priority = " + std::to_string(priority) + ": SCHED_FIFO priorities are 1..99");
+  }
+  if (cpu < -1) throw ConfigError("RealtimeLoopParams.cpu = " + std::to_string(cpu) + ": must be -1 (none) or a CPU index");
+  if (prefault_stack_bytes > (8u << 20)) {
+    throw ConfigError("RealtimeLoopParams.prefault_stack_bytes = " + std::to_string(prefault_stack_bytes) +
+                      ": at most 8 MiB (the default thread stack)");
+  }
+}
+
+// ---- loop ---------------------------------------------------------------------------------------
+
+RealtimeLoop::RealtimeLoop(RobotInterface& robot, Clock& clock, const RealtimeLoopParams& params)
+    : robot_(robot),
+      clock_(clock),
+      params_((params.validate(), params)),
+      events_(std::make_unique<SpscQueue<LoopEvent, kEventCapacity>>()),
+      timing_(std::make_unique<SpscQueue<TickTiming, kTimingCapacity>>()),
+      stats_(std::make_unique<LoopStatistics>()),
+      state_(robot.n_joints()) {
+  command_ = RobotCommand::stop();
+  ctx_.period = params_.period;
+}
+
+RealtimeLoop::~RealtimeLoop() {
+  request_stop();
+  gate_.store(2, std::memory_order_release);  // a thread still waiting at the gate exits
+  join();
+}
+
+void RealtimeLoop::fail(std::exception_ptr e) noexcept {
+  robot_.stop();  // first: the robot must be at rest before anything else happens
+  failure_ = e;
+  stats_->stop_reason = StopReason::RobotException;
+}
+
+void RealtimeLoop::begin_tick() {
+  if (!started_) {
+    started_ = true;
+    start_ = clock_.now();
+    next_ = start_ + params_.period;
+    prev_scheduled_ = start_;
+  }
+  clock_.sleep_until(next_);
+  wake_ = clock_.now();
+  ctx_.tick = stats_->ticks;
+  ctx_.scheduled = next_ - start_;
+  ctx_.wake_latency = wake_ - next_;
+  ctx_.dt = std::chrono::duration<double>(next_ - prev_scheduled_).count();
+  prev_scheduled_ = next_;
+  robot_.read_state(state_);
+}
+
+bool RealtimeLoop::end_tick() noexcept {
+  const Nanoseconds end = clock_.now();
+  LoopStatistics& s = *stats_;
+  s.wake_latency.record(ctx_.wake_latency);
+  s.compute.record(end - wake_);
+  ++s.ticks;
+  ticks_live_.store(s.ticks, std::memory_order_relaxed);
+  TickTiming timing;
+  timing.tick = ctx_.tick;
+  timing.scheduled_ns = ctx_.scheduled.count();
+  timing.wake_latency_ns = ctx_.wake_latency.count();
+  timing.compute_ns = (end - wake_).count();
+  // Overrun: the tick ended after the next deadline. Skip every deadline already passed; the next
+  // one is the first strictly after `end` (no catching up with a burst of late ticks).
+  const Nanoseconds next = next_ + params_.period;
+  if (end > next) {
+    const std::int64_t missed = (end - next_).count() / params_.period.count();
+    next_ += params_.period * (missed + 1);
+    ++s.overruns;
+    s.missed_periods += missed;
+    ++consecutive_;
+    s.max_consecutive_overruns = std::max(s.max_consecutive_overruns, consecutive_);
+    overruns_live_.store(s.overruns, std::memory_order_relaxed);
+    timing.missed_periods = missed;
+  } else {
+    next_ = next;
+    consecutive_ = 0;
+  }
+  if (!timing_->try_push(timing)) ++s.timing_dropped;
+  if (consecutive_ >= params_.max_consecutive_overruns) {
+    robot_.stop();
+    s.stop_reason = StopReason::Overruns;
+    return false;
+  }
+  return true;
+}
+
+const RobotState& RealtimeLoop::read_once() {
+  try {
+    begin_tick();
+  } catch (...) {
+    fail(std::current_exception());
+    throw;
+  }
+  return state_;
+}
+
+bool RealtimeLoop::write_once(const RobotCommand& command) {
+  try {
+    robot_.write_command(command);
+  } catch (...) {
+    fail(std::current_exception());
+    throw;
+  }
+  return end_tick();
+}
+
+void RealtimeLoop::thread_main(LoopTask* task) noexcept {
+  while (gate_.load(std::memory_order_acquire) == 0) std::this_thread::yield();
+  if (gate_.load(std::memory_order_acquire) == 2) {
+    running_.store(false, std::memory_order_release);
+    return;
+  }
+  // Touch the stack now so the first ticks do not page-fault it in.
+  if (params_.prefault_stack_bytes > 0) {
+    volatile unsigned char* stack = static_cast<unsigned char*>(alloca(params_.prefault_stack_bytes));
+    for (std::size_t i = 0; i < params_.prefault_stack_bytes; i += 4096) stack[i] = 0;
+  }
+  StopReason reason = StopReason::None;
+  try {
+    while (true) {
+      if (stop_requested_.load(std::memory_order_acquire)) {
+        reason = StopReason::Requested;
+        break;
+      }
+      begin_tick();
+      LoopEvent e;
+      bool stop_event = false;
+      while (events_->try_pop(e)) {
+        ++stats_->events_received;
+        if (e.kind == LoopEventKind::Stop) {
+          stop_event = true;
+        } else {
+          task->on_event(e);
+        }
+      }
+      if (stop_event) {
+        reason = StopReason::Requested;
+        break;
+      }
+      const TickAction action = task->tick(ctx_, state_, command_);
+      robot_.write_command(command_);
+      if (!end_tick()) {
+        reason = StopReason::Overruns;
+        break;
+      }
+      if (action == TickAction::Stop) {
+        reason = StopReason::TaskStopped;
+        break;
+      }
+    }
+    if (reason != StopReason::Overruns) robot_.stop();  // a controlled stop at every end
+    stats_->stop_reason = reason;
+  } catch (...) {
+    fail(std::current_exception());
+    reason = StopReason::RobotException;
+  }
+  task->on_stop(reason);
+  running_.store(false, std::memory_order_release);
+}
+
+void RealtimeLoop::apply_policy(std::thread& t) {
+  RealtimeGrant& g = stats_->grant;
+  g = RealtimeGrant{};
+  if (params_.policy == RealtimePolicy::Off) return;
+  std::string detail;
+  sched_param sp{};
+  sp.sched_priority = params_.priority;
+  const int rc = pthread_setschedparam(t.native_handle(), SCHED_FIFO, &sp);
+  if (rc == 0) {
+    g.sched_fifo = true;
+    g.priority = params_.priority;
+  } else {
+    detail += "SCHED_FIFO priority " + std::to_string(params_.priority) + " refused: " + std::strerror(rc) +
+              " (needs CAP_SYS_NICE or an rtprio limit, see docs/realtime.md)";
+  }
+  if (params_.lock_memory) {
+    if (mlockall(MCL_CURRENT | MCL_FUTURE) == 0) {
+      g.memory_locked = true;
+      locked_memory_ = true;
+    } else {
+      if (!detail.empty()) detail += "; ";
+      detail += std::string("mlockall refused: ") + std::strerror(errno) + " (raise the memlock limit)";
+    }
+  }
+  if (params_.cpu >= 0) {
+    cpu_set_t set;
+    CPU_ZERO(&set);
+    CPU_SET(params_.cpu, &set);
+    const int arc = pthread_setaffinity_np(t.native_handle(), sizeof(set), &set);
+    if (arc == 0) {
+      g.cpu_pinned = true;
+    } else {
+      if (!detail.empty()) detail += "; ";
+      detail += "CPU " + std::to_string(params_.cpu) + " affinity refused: " + std::strerror(arc);
+    }
+  }
+  g.detail = detail;
+  const bool ok = g.sched_fifo && (g.memory_locked || !params_.lock_memory) && (g.cpu_pinned || params_.cpu < 0);
+  if (params_.policy == RealtimePolicy::Enforce && !ok) {
+    throw RealtimeError("RealtimeLoop: real-time scheduling not granted (policy Enforce): " + detail);
+  }
+}
+
+void RealtimeLoop::start(LoopTask& task) {
+  if (running() || thread_.joinable()) throw RealtimeError("RealtimeLoop: already running (join() it first)");
+  if (started_) throw RealtimeError("RealtimeLoop: this loop has already run; make a new one");
+  stop_requested_.store(false);
+  gate_.store(0);
+  failure_ = nullptr;
+  running_.store(true, std::memory_order_release);
+  thread_ = std::thread(&RealtimeLoop::thread_main, this, &task);
+  try {
+    apply_policy(thread_);
+  } catch (...) {
+    gate_.store(2, std::memory_order_release);
+    thread_.join();
+    running_.store(false);
+    if (locked_memory_) {
+      munlockall();
+      locked_memory_ = false;
+    }
+    throw;
+  }
+  gate_.store(1, std::memory_order_release);
+}
+
+void RealtimeLoop::join() noexcept {
+  if (thread_.joinable()) thread_.join();
+  if (locked_memory_) {
+    munlockall();
+    locked_memory_ = false;
+  }
+}
+
+void RealtimeLoop::run(LoopTask& task) {
+  start(task);
+  join();
+  rethrow_if_failed();
+}
+
+void RealtimeLoop::rethrow_if_failed() {
+  if (failure_) std::rethrow_exception(failure_);
+}
+
+}  // namespace rgc
