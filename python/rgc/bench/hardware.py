@@ -20,11 +20,17 @@ import rgc
 from rgc.bench import format_table
 
 
+#: Short settings for ``rgc-study bench``.
+QUICK = {"seconds": 1.0}
+
+
 def add_arguments(parser) -> None:
     parser.add_argument("--robot", choices=("ur5e", "ur5"), default="ur5e", help="rate: ur5e 500 Hz, ur5 125 Hz")
     parser.add_argument("--seconds", type=float, default=4.0, help="length of the loop in robot time (default 4)")
-    parser.add_argument("--tick", choices=("controller", "zero"), default="controller",
-                        help="controller: rgc.GuidanceController inside (default); zero: the path alone")
+    parser.add_argument("--tick", choices=("controller", "zero"),
+                        default="controller" if hasattr(rgc, "GuidanceController") else "zero",
+                        help="controller: rgc.GuidanceController inside (the default when installed); "
+                             "zero: the path alone")
 
 
 def _percentiles_us(x: np.ndarray) -> dict:

@@ -26,7 +26,7 @@ MODES = {"adaptive": "adaptive", "baseline": "baseline", "physical_only": "physi
          "verbal_only": "verbal_only"}
 
 
-def default_trajectory(start, reference_csv: str | None = None):
+def default_trajectory(start, reference_csv: str | None = None, seed: int = 0):
     """The reference path placed at `start` [m] (the TCP position at the start, in base).
 
     A recorded path CSV (ReferenceTrajectory.from_csv, shifted so gamma(0) = start), else the
@@ -37,7 +37,7 @@ def default_trajectory(start, reference_csv: str | None = None):
         return rgc.ReferenceTrajectory.from_csv(str(reference_csv), start=start)
     from rgc.sim.exercise import demonstration
 
-    t, x = demonstration(seed=0, start=start)
+    t, x = demonstration(seed=seed, start=start)
     return rgc.ReferenceTrajectory.from_cycles(t, x)
 
 
@@ -167,8 +167,16 @@ def hardware_trial_function(cfg: URConfig, *, dry_run: bool = False, control_fac
         if out is None:
             raise HardwareError("a real trial needs an output folder (--out)")
         config = dict(config or {})
-        params = load_controller_params({**dict(config.get("controller", {})), "mode": MODES[condition]})
         trial = dict(config.get("trial", {}))
+        sim = dict(config.get("sim", {}))
+        ctrl = dict(config.get("controller", {}))
+        ctrl["mode"] = MODES[condition]
+        if "repetitions" in trial:  # as the simulated trial does
+            passes = dict(ctrl.get("passes") or {})
+            passes.setdefault("repetitions", int(trial["repetitions"]))
+            ctrl["passes"] = passes
+        params = load_controller_params(ctrl)
+        reference = cfg.reference_csv or (None if sim.get("reference", "builtin") == "builtin" else sim["reference"])
         time_limit_s = float(trial.get("time_limit_s", 120.0))
         decimation = int(trial.get("telemetry_decimation", 1))
         robot = URRobot(cfg, control_factory=control_factory, receive_factory=receive_factory,
@@ -176,7 +184,7 @@ def hardware_trial_function(cfg: URConfig, *, dry_run: bool = False, control_fac
         robot.connect()
         try:
             start = robot.read_state()
-            trajectory = default_trajectory(start.tcp_position(), cfg.reference_csv)
+            trajectory = default_trajectory(start.tcp_position(), reference, int(sim.get("reference_seed", 0)))
             tick = ControllerTick(rgc.GuidanceController(params, trajectory))
         except BaseException:
             robot.close()
