@@ -201,7 +201,8 @@ def fit_observations(kind: str, z: np.ndarray, state: np.ndarray) -> Observation
             raise ValueError(f"state {STATE_NAMES[i]} has {len(zi)} annotated samples; the observation "
                              f"model needs at least {d + 1}")
         mean[i] = zi.mean(axis=0)
-        cov[i] = np.cov(zi, rowvar=False, ddof=1)
+        C = np.cov(zi, rowvar=False, ddof=1)
+        cov[i] = 0.5 * (C + C.T)  # exactly symmetric (the loader checks)
         if np.linalg.eigvalsh(cov[i])[0] <= 1e-14 * max(1.0, np.trace(cov[i])):
             raise ValueError(f"state {STATE_NAMES[i]}: the covariance of its features is singular")
         ll[i] = float(gaussian_logpdf(zi, mean[i], cov[i]).sum())

@@ -25,7 +25,8 @@ class IdentificationOptions:
     features: str = "error_vector"       #: "error_vector" (Eq. 15) | "log_norms" (prototype)
     transition_dt_s: float = 0.01        #: [s] step the transitions are fitted at (the filter's 100 Hz)
     samples_per_cycle: int = 1000        #: N of A.1
-    end_tolerance_s: float = 0.1         #: [s] pass turn tolerance (controller's PassTracker)
+    end_tolerance_s: float = 0.1         #: [s] pass turn tolerance in s* (controller's PassTracker)
+    end_tolerance_m: float = 0.005       #: [m] pass turn tolerance in distance to the end (PassRule)
     ridge: float = 1e-4                  #: ridge of the transition regressions (gauge fixing)
     reference: object | None = None      #: a given gamma (skips A.1), e.g. ReferenceTrajectory.from_csv
     progress: Callable[[str], None] | None = None  #: receives progress messages
@@ -182,7 +183,7 @@ def identify(data: Dataset | str, options: IdentificationOptions | None = None) 
             continue
         k = kins[id(tr)]
         _say(options, f"projecting {tr.name} ({len(k.t)} samples) onto the reference")
-        e, ed, s = tracking_errors(reference, k.x, k.xd, options.end_tolerance_s)
+        e, ed, s = tracking_errors(reference, k.x, k.xd, options.end_tolerance_s, options.end_tolerance_m)
         errors.append(TrialErrors(tr.path, tr.condition, k, e, ed, s))
 
     def pd_fit(condition):

@@ -124,28 +124,38 @@ def fit_reference(trials, samples_per_cycle: int = 1000):
     return rgc.ReferenceTrajectory.from_points(list(u * mean_S), mean_x)
 
 
-def pass_directions(s_star: np.ndarray, duration: float, end_tolerance_s: float = 0.1) -> np.ndarray:
-    """+1 on the outward pass, -1 on the way back, for a time series of s* (the controller's pass
-    logic: the pass turns when s* comes within ``end_tolerance_s`` of S, or of 0 on the way
-    back). Uses ``rgc.PassTracker`` when the build has it."""
-    out = np.empty(len(s_star))
-    if hasattr(rgc, "PassTracker"):
-        opts = rgc.PassOptions()
-        opts.end_tolerance_s = end_tolerance_s
-        opts.repetitions = 1_000_000  # never "completed" during identification
-        tracker = rgc.PassTracker(float(duration), opts)
-        for k, s in enumerate(s_star):
-            tracker.update(float(s))
-            out[k] = tracker.direction
-        return out
-    outward = True
-    for k, s in enumerate(s_star):
-        if outward and s >= duration - end_tolerance_s:
-            outward = False
-        elif not outward and s <= end_tolerance_s:
-            outward = True
-        out[k] = 1.0 if outward else -1.0
-    return out
+class PassRule:
+    """Which way the exercise is going: +1 on the outward pass, -1 on the way back.
+
+    Like the controller's PassTracker, the pass turns when s* comes within ``end_tolerance_s``
+    of S (or of 0 on the way back); in addition it turns when gamma(s*) is within
+    ``end_tolerance_m`` of the end point. Near the ends of a rest-to-rest path gamma barely moves
+    (the last 0.1 s of a minimum-jerk path covers tens of micrometres), so s* is decided there by
+    measurement noise and may never come within 0.1 s of the end; the distance test is robust to
+    that, and flipping the sign of gamma'(s*) anywhere in that slow zone changes ed very little.
+    """
+
+    def __init__(self, reference, end_tolerance_s: float = 0.1, end_tolerance_m: float = 0.005):
+        self.S = float(reference.duration)
+        ends, _ = reference.evaluate_many(np.array([0.0, self.S]))
+        self.start, self.end = np.asarray(ends[0], float), np.asarray(ends[1], float)
+        self.tol_s, self.tol_m = float(end_tolerance_s), float(end_tolerance_m)
+        self.outward = True
+
+    def update(self, s: float, x_ref) -> float:
+        """Feed s* [s] and gamma(s*) [m]; returns the direction (+1 / -1)."""
+        if self.outward and (s >= self.S - self.tol_s or np.linalg.norm(x_ref - self.end) <= self.tol_m):
+            self.outward = False
+        elif not self.outward and (s <= self.tol_s or np.linalg.norm(x_ref - self.start) <= self.tol_m):
+            self.outward = True
+        return 1.0 if self.outward else -1.0
+
+
+def pass_directions(reference, s_star: np.ndarray, x_ref: np.ndarray, end_tolerance_s: float = 0.1,
+                    end_tolerance_m: float = 0.005) -> np.ndarray:
+    """:class:`PassRule` over a time series of s* (N,) and gamma(s*) (N, 3), starting outward."""
+    rule = PassRule(reference, end_tolerance_s, end_tolerance_m)
+    return np.array([rule.update(float(s), xr) for s, xr in zip(s_star, x_ref)])
 
 
 def project_series(reference, x: np.ndarray):
@@ -166,9 +176,10 @@ def project_series(reference, x: np.ndarray):
     return s, xr, vr
 
 
-def tracking_errors(reference, x: np.ndarray, xd: np.ndarray, end_tolerance_s: float = 0.1):
+def tracking_errors(reference, x: np.ndarray, xd: np.ndarray, end_tolerance_s: float = 0.1,
+                    end_tolerance_m: float = 0.005):
     """Eqs. (7)-(8) with Eq. (49): e = x_ref - x, ed = xd_ref - xd where x_ref = gamma(s*) and
-    xd_ref = +/- gamma'(s*) (sign from the pass, as in the controller). Returns (e, ed, s*)."""
+    xd_ref = +/- gamma'(s*) (sign from the pass, :class:`PassRule`). Returns (e, ed, s*)."""
     s, xr, vr = project_series(reference, x)
-    direction = pass_directions(s, reference.duration, end_tolerance_s)
+    direction = pass_directions(reference, s, xr, end_tolerance_s, end_tolerance_m)
     return xr - x, direction[:, None] * vr - xd, s

@@ -16,7 +16,7 @@ signals. What each condition is:
   from the known softmax transitions (Eqs. 60-61) given X_{t-1} and |U_p|, |U_v| at t-1. The arm
   is x = gamma(sigma) - e: sigma runs out and back along the path at a state-dependent rate, and
   the error e = n1 w1 + n2 w2 lies in the path's normal plane (so that the projection returns it
-  exactly, Eq. 43), with (w1, w2) a stationary second-order Gauss-Markov process whose mean and
+  exactly, Eq. 43), with (w1, w2) a stationary third-order Gauss-Markov process whose mean and
   standard deviation are the state's known Gaussian (``obs_mean_mm``, ``obs_std_mm``). The guide
   pushes U_p = g(t) (K_p e + B_p ed) with a slowly varying effort g(t) (so that |U_p| covers a
   range in every state; this is the measured force) and U_v = K_v e + B_v ed (Eq. 10).
@@ -37,7 +37,7 @@ import numpy as np
 from scipy.linalg import expm, solve_continuous_lyapunov
 
 from .data import write_manifest, write_trial
-from .reference import SplineReference
+from .reference import PassRule, SplineReference
 
 #: Tables 3-5 of the paper (rows X_{t-1}, columns X_t; paper labeling = rgc state order).
 PAPER_A = np.array([[0.7180186, 0.6531676, 0.9194265, -1.1720577],
@@ -149,14 +149,16 @@ class SyntheticTruth:
 
 
 class _NormalFrame:
-    """Orthonormal n1(s), n2(s) spanning the normal plane of gamma, tabulated on a grid (tangent
-    from gamma' slightly inside the ends, where gamma' vanishes), with ds-derivatives."""
+    """Orthonormal n1(s), n2(s) spanning the normal plane of gamma, tabulated on a grid, with
+    ds-derivatives. The tangent is gamma'/|gamma'|, taken 0.1 % of S inside the ends where gamma'
+    itself vanishes (its direction has a limit there), so e stays orthogonal to the curve and the
+    projection returns sigma even where the path moves slowly."""
 
     def __init__(self, ref: SplineReference, samples: int = 4001):
         S = ref.duration
         self.h = S / (samples - 1)
         grid = np.linspace(0.0, S, samples)
-        _, v = ref.evaluate_many(np.clip(grid, 0.05 * S, 0.95 * S))
+        _, v = ref.evaluate_many(np.clip(grid, 1e-3 * S, (1 - 1e-3) * S))
         tangent = v / np.linalg.norm(v, axis=1, keepdims=True)
         up = np.array([0.0, 0.0, 1.0]) if np.abs(tangent[:, 2]).max() < 0.9 else np.array([1.0, 0.0, 0.0])
         n1 = up - (tangent @ up)[:, None] * tangent
@@ -254,18 +256,14 @@ def _pd_trial(p: SyntheticParams, ref: SplineReference, K: float, Bd: float, con
     alpha = float(np.exp(-dt / 0.2))  # disturbance correlation time 0.2 s
     kick = float(np.sqrt(1 - alpha**2) * p.disturbance_n)  # keeps std(delta) = disturbance_n
     noise = rng.standard_normal((n, 3)).tolist()
-    outward = True
+    rule = PassRule(ref)
     s, _, _ = ref.project(np.array(x))
     step = int(round(1.0 / (p.rate_hz * dt)))
     M, B = p.M, p.B
     ts, xs, fs = [], [], []
     for k in range(n):
         s, xr, vr = fast.project(x, s)
-        if outward and s >= S - 0.1:
-            outward = False
-        elif not outward and s <= 0.1:
-            outward = True
-        sign = 1.0 if outward else -1.0
+        sign = rule.update(s, np.array(xr))
         u = [K * (xr[i] - x[i]) + Bd * (sign * vr[i] - xd[i]) for i in range(3)]
         if k % step == 0:
             ts.append(k * dt)
@@ -282,17 +280,19 @@ def _pd_trial(p: SyntheticParams, ref: SplineReference, K: float, Bd: float, con
 
 
 def _gauss_markov(p: SyntheticParams, dt: float):
-    """Exact discretization of w'' = -2 zeta w0 w' - w0^2 (w - mu) + noise per coordinate:
-    state (w - mu, w'), transition Phi, process covariance Q (unit stationary std of w)."""
+    """Exact discretization of the error coordinates' process, d^3w/dt^3 = -3 w0 w_tt - 3 w0^2
+    w_t - w0^3 (w - mu) + white noise (a triple pole at w0 = 2 pi error_bandwidth_hz): third
+    order, so that w_t is smooth and its spectrum falls as 1/f^4 above w0, far below the
+    identification's low-pass cutoff. State (w - mu, w_t, w_tt); returns (Phi, chol Q, chol P_inf)
+    scaled to a unit stationary std of w."""
     w0 = 2 * np.pi * p.error_bandwidth_hz
-    zeta = 0.8
-    A = np.array([[0.0, 1.0], [-w0**2, -2 * zeta * w0]])
-    G = np.array([[0.0], [1.0]])
+    A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [-w0**3, -3 * w0**2, -3 * w0]])
+    G = np.array([[0.0], [0.0], [1.0]])
     P_inf = solve_continuous_lyapunov(A, -G @ G.T)
     P_inf /= P_inf[0, 0]  # scale the noise so that var(w) = 1
     Phi = expm(A * dt)
     Q = P_inf - Phi @ P_inf @ Phi.T
-    return Phi, np.linalg.cholesky(Q + 1e-15 * np.eye(2)), np.linalg.cholesky(P_inf)
+    return Phi, np.linalg.cholesky(Q + 1e-12 * np.eye(3)), np.linalg.cholesky(P_inf)
 
 
 def _combined_trial(p: SyntheticParams, ref: SplineReference, rng):
@@ -305,9 +305,9 @@ def _combined_trial(p: SyntheticParams, ref: SplineReference, rng):
     mu = p.obs_mean_mm * 1e-3
     sd = p.obs_std_mm * 1e-3
     X = int(rng.integers(4))
-    z = Lp @ rng.standard_normal((2, 2))  # (2 [w, w'], 2 coordinates), unit-std stationary
+    z = Lp @ rng.standard_normal((3, 2))  # (3 [w, w_t, w_tt], 2 coordinates), unit-std stationary
     sigma, r, direction = 0.0, p.progress_rate[X], 1.0
-    outward = True  # the controller's pass logic (reference.pass_directions), tolerance 0.1 s
+    rule = PassRule(ref)  # the pass logic the identification uses (reference.PassRule)
     lg = rng.normal(0.0, p.effort_log_std)
     g_alpha = np.exp(-dt / 2.0)  # effort correlation time 2 s
     r_alpha = np.exp(-dt / 0.2)  # progress-rate lag 0.2 s
@@ -319,12 +319,14 @@ def _combined_trial(p: SyntheticParams, ref: SplineReference, rng):
     G = np.empty(n)
     up_prev = uv_prev = 0.0
     uniforms = rng.random(n)
-    normals = rng.standard_normal((n, 2, 2))
+    normals = rng.standard_normal((n, 3, 2))
     # The error's mean m and scale q follow the state's values through a critically damped
-    # second-order lag (time constant 0.1 s), so that x stays smooth across state switches.
+    # second-order lag (time constant 0.25 s, discretized exactly), so that x stays smooth
+    # across state switches: its acceleration steps by at most lag_w^2 |mu_i - mu_j|.
+    lag_w = 4.0  # [1/s]
+    lag_phi = expm(np.array([[0.0, 1.0], [-lag_w**2, -2 * lag_w]]) * dt)
     m, md = mu[X].copy(), np.zeros(2)
     q, qd = sd[X].copy(), np.zeros(2)
-    lag_w = 10.0  # [1/s]
     for k in range(n):
         if k > 0:
             # U at t-1 (the previous step's exact signals) drives X_{t-1} -> X_t (Eqs. 60-61).
@@ -332,31 +334,32 @@ def _combined_trial(p: SyntheticParams, ref: SplineReference, rng):
             cdf = np.cumsum(np.exp(eta - eta.max()))
             X = int(np.searchsorted(cdf, uniforms[k] * cdf[-1], side="right"))
             z = Phi @ z + Lq @ normals[k]
-            md = md + dt * (lag_w**2 * (mu[X] - m) - 2 * lag_w * md)
-            m = m + dt * md
-            qd = qd + dt * (lag_w**2 * (sd[X] - q) - 2 * lag_w * qd)
-            q = q + dt * qd
+            (m, md), (q, qd) = _lag_step(lag_phi, m, md, mu[X]), _lag_step(lag_phi, q, qd, sd[X])
+            r_old = r
             r = r_alpha * r + (1 - r_alpha) * p.progress_rate[X]
             lg = g_alpha * lg + np.sqrt(1 - g_alpha**2) * rng.normal(0.0, p.effort_log_std)
-            sigma = sigma + direction * r * dt
+            sigma = sigma + direction * 0.5 * (r_old + r) * dt  # trapezoid: sigma_dot = r is smooth
             if sigma >= S:  # reflect at the ends (gamma' vanishes there, so x stays smooth)
                 sigma, direction = 2 * S - sigma, -1.0
             elif sigma <= 0.0:
                 sigma, direction = -sigma, 1.0
-        if outward and sigma >= S - 0.1:
-            outward = False
-        elif not outward and sigma <= 0.1:
-            outward = True
         states[k] = X
         G[k] = p.effort_mean * np.exp(lg)
         w = m + q * z[0]
         wd = md + qd * z[0] + q * z[1]
-        e[k], ed[k], x[k] = _errors_at(ref, frame, sigma, direction * r, w, wd, 1.0 if outward else -1.0)
+        g_sigma, _ = ref.evaluate_fast(sigma)
+        e[k], ed[k], x[k] = _errors_at(ref, frame, sigma, direction * r, w, wd, rule.update(sigma, g_sigma))
         up_prev = float(np.linalg.norm(G[k] * (p.K_p * e[k] + p.B_p * ed[k])))
         uv_prev = float(np.linalg.norm(p.K_v * e[k] + p.B_v * ed[k]))
     U_p = G[:, None] * (p.K_p * e + p.B_p * ed)
     U_v = p.K_v * e + p.B_v * ed
     return t, x, U_p, U_v, states, e, ed
+
+
+def _lag_step(phi, y, yd, target):
+    """One exact step of y'' = -w^2 (y - target) - 2 w y' (phi = expm of its matrix times dt)."""
+    dy = phi[0, 0] * (y - target) + phi[0, 1] * yd
+    return target + dy, phi[1, 0] * (y - target) + phi[1, 1] * yd
 
 
 def _errors_at(ref, frame, sigma, sigma_dot, w, wd, direction):
