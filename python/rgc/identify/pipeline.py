@@ -10,7 +10,7 @@ import numpy as np
 
 from . import fits
 from .data import DataError, Dataset, load_dataset
-from .reference import fit_reference, tracking_errors
+from .reference import fit_reference, tracking_errors, trim_rest
 from .signals import FilterOptions, Kinematics, hold_labels, interp_columns, kinematics
 
 FEATURES = ("error_vector", "log_norms")
@@ -160,8 +160,10 @@ def identify(data: Dataset | str, options: IdentificationOptions | None = None) 
         _say(options, f"reference trajectory given (S = {reference.duration:.3f} s); A.1 skipped")
     else:
         _say(options, f"A.1: reference trajectory from {len(refs)} reference trial(s)")
-        # The whole filtered recording (untrimmed): A.1 segments its cycles from the first sample.
-        reference = fit_reference([(name, k.t, k.x) for name, k in refs_full], options.samples_per_cycle)
+        # The whole filtered recording (not edge-trimmed) without its initial and final rest: A.1
+        # segments the cycles from the first sample.
+        reference = fit_reference([(name, *trim_rest(k.t, k.x, k.xd)) for name, k in refs_full],
+                                  options.samples_per_cycle)
     x_all = _concat([k.x for _, k in refs])
     from .reference import project_series
 

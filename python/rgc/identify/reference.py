@@ -97,6 +97,22 @@ def has_from_cycles() -> bool:
     return hasattr(rgc, "ReferenceTrajectory") and hasattr(rgc.ReferenceTrajectory, "from_cycles")
 
 
+def trim_rest(t: np.ndarray, x: np.ndarray, xd: np.ndarray, speed_fraction: float = 0.05,
+              margin_s: float = 0.3):
+    """Drop the rest at the start and the end of a recording: samples before the speed first
+    exceeds ``speed_fraction`` of its maximum (and after it last does), keeping ``margin_s`` [s] of
+    rest. A.1 segments cycles between neutral poses at the smallest distance from the first sample;
+    inside a long rest that minimum falls anywhere (noise), which would add a random part of the
+    rest to the first and last cycles and lengthen S."""
+    speed = np.linalg.norm(xd, axis=1)
+    moving = np.flatnonzero(speed > speed_fraction * speed.max())
+    if len(moving) == 0:
+        return t, x
+    lo = max(int(np.searchsorted(t, t[moving[0]] - margin_s)), 0)
+    hi = min(int(np.searchsorted(t, t[moving[-1]] + margin_s, side="right")), len(t))
+    return t[lo:hi], x[lo:hi]
+
+
 def fit_reference(trials, samples_per_cycle: int = 1000):
     """App. A.1 from the (filtered) reference trials via ``rgc.ReferenceTrajectory.from_cycles``.
 
@@ -159,17 +175,19 @@ def pass_directions(reference, s_star: np.ndarray, x_ref: np.ndarray, end_tolera
 
 
 def project_series(reference, x: np.ndarray):
-    """Project every row of x (N, 3) [m]: (s* (N,), x_ref (N, 3), gamma'(s*) (N, 3)). The C++
-    projection is warm-started along the series (one ProjectionState per series)."""
+    """Eq. (48) for every row of x (N, 3) [m], globally: (s* (N,), x_ref (N, 3), gamma'(s*) (N, 3)).
+
+    The C++ projection is called cold (a fresh ProjectionState per sample, so it runs its global
+    search): its warm start keeps a local minimum that is within ``jump_tolerance_m`` of the best,
+    which is right for a control loop but not for an offline argmin over the whole curve."""
     if hasattr(reference, "project_many"):
         return reference.project_many(x)
     n = len(x)
     s = np.empty(n)
     xr = np.empty((n, 3))
     vr = np.empty((n, 3))
-    state = rgc.ProjectionState()
     for k in range(n):
-        sk, pk, vk = reference.project(x[k], state)
+        sk, pk, vk = reference.project(x[k], rgc.ProjectionState())
         s[k] = sk
         xr[k] = np.asarray(pk).reshape(3)
         vr[k] = np.asarray(vk).reshape(3)

@@ -106,6 +106,12 @@ class SyntheticParams:
     rate_hz: float = 100.0            #: recording rate [Hz]
     reference_trials: int = 2
     cycles_per_reference_trial: int = 6
+    #: [s] range of the pause at the neutral pose between reference cycles. Default none: A.1
+    #: (from_cycles) counts a cycle from neutral to neutral, so a pause adds to the fitted S about
+    #: half its mean length and misaligns the cycles (docs/identify.md shows the effect)
+    reference_rest_s: tuple = (0.0, 0.0)
+    reference_tempo_std: float = 0.08  #: relative std of the duration of each half cycle
+    reference_deviation_m: float = 0.002  #: std [m] of each cycle's smooth spatial deviation
     pd_trials: int = 6                #: trials each of physical_only and verbal_only
     pd_round_trips: float = 0.75      #: out-and-back passes per physical/verbal trial
     combined_trials: int = 8
@@ -182,15 +188,15 @@ def _reference_trial(p: SyntheticParams, ref: SplineReference, rng):
     S = ref.duration
     segs = [np.zeros((int(1.0 * fine), 3)) + ref.evaluate_many(np.array([0.0]))[0]]
     for _ in range(p.cycles_per_reference_trial):
-        T_out = S * (1.0 + 0.08 * rng.standard_normal())
-        T_back = S * (1.0 + 0.08 * rng.standard_normal())
-        dev = rng.normal(0.0, 0.002, 3)  # [m] amplitude of this cycle's deviation
+        T_out = S * (1.0 + p.reference_tempo_std * rng.standard_normal())
+        T_back = S * (1.0 + p.reference_tempo_std * rng.standard_normal())
+        dev = rng.normal(0.0, p.reference_deviation_m, 3)  # [m] amplitude of this cycle's deviation
         for T, forward in ((T_out, True), (T_back, False)):
             tau = np.arange(0.0, T, 1.0 / fine)
             sig = S * tau / T if forward else S * (1.0 - tau / T)
             pos = ref.evaluate_many(sig)[0] + np.outer(np.sin(np.pi * sig / S) ** 2, dev)
             segs.append(pos)
-        rest = int(fine * rng.uniform(0.3, 0.8))
+        rest = int(fine * rng.uniform(*p.reference_rest_s))
         segs.append(np.zeros((rest, 3)) + ref.evaluate_many(np.array([0.0]))[0])
     segs.append(np.zeros((int(0.7 * fine), 3)) + ref.evaluate_many(np.array([0.0]))[0])
     x = np.concatenate(segs)
