@@ -121,6 +121,11 @@ ReferenceTrajectory ReferenceTrajectory::from_points(const std::vector<double>& 
       traj.coeffs_(4 * k + 3, axis) = (m[k + 1] - m[k]) / (6.0 * h[k]);
     }
   }
+  // (packed coefficients are filled below; eval_segment needs them, so fill them first)
+  traj.packed_.resize(12 * n);
+  for (long k = 0; k < n; ++k)
+    for (int j = 0; j < 4; ++j)
+      for (int axis = 0; axis < 3; ++axis) traj.packed_[12 * k + 3 * j + axis] = traj.coeffs_(4 * k + j, axis);
   // Arc length: 5-point Gauss-Legendre on two halves of every segment (|gamma'| is smooth).
   static constexpr std::array<double, 5> gx = {-0.9061798459386640, -0.5384693101056831, 0.0,
                                                0.5384693101056831, 0.9061798459386640};
@@ -140,6 +145,12 @@ ReferenceTrajectory ReferenceTrajectory::from_points(const std::vector<double>& 
     }
     traj.cumulative_length_[k + 1] = traj.cumulative_length_[k] + seg;
   }
+  const double step = traj.knots_.back() / static_cast<double>(n);
+  traj.uniform_knots_ = true;
+  for (long k = 0; k <= n; ++k) {
+    if (std::abs(traj.knots_[k] - step * static_cast<double>(k)) > 1e-9 * step) traj.uniform_knots_ = false;
+  }
+  traj.inv_knot_step_ = 1.0 / step;
   traj.build_scan();
   return traj;
 }
@@ -376,7 +387,14 @@ void ReferenceTrajectory::set_projection_options(const ProjectionOptions& option
 
 int ReferenceTrajectory::segment_of(double s) const noexcept {
   const int last = static_cast<int>(knots_.size()) - 2;
-  if (s >= knots_[last]) return last;
+  if (!(s < knots_[last + 1])) return last;
+  if (!(s > 0.0)) return 0;
+  if (uniform_knots_) {  // O(1), then a one-step correction against rounding
+    int k = std::clamp(static_cast<int>(s * inv_knot_step_), 0, last);
+    if (s < knots_[k] && k > 0) --k;
+    if (k < last && s >= knots_[k + 1]) ++k;
+    return k;
+  }
   const auto it = std::upper_bound(knots_.begin(), knots_.end(), s);
   const int k = static_cast<int>(std::distance(knots_.begin(), it)) - 1;
   return std::clamp(k, 0, last);
@@ -385,13 +403,13 @@ int ReferenceTrajectory::segment_of(double s) const noexcept {
 void ReferenceTrajectory::eval_segment(int k, double s, Vec3& p, Vec3& v, Vec3& a) const noexcept {
   // Eq. (47): gamma(s) = c0 + c1 u + c2 u^2 + c3 u^3, gamma'(s) and gamma''(s) analytic.
   const double u = s - knots_[k];
-  const Vec3 c0 = coeffs_.row(4 * k).transpose();
-  const Vec3 c1 = coeffs_.row(4 * k + 1).transpose();
-  const Vec3 c2 = coeffs_.row(4 * k + 2).transpose();
-  const Vec3 c3 = coeffs_.row(4 * k + 3).transpose();
-  p = c0 + u * (c1 + u * (c2 + u * c3));
-  v = c1 + u * (2.0 * c2 + 3.0 * u * c3);
-  a = 2.0 * c2 + 6.0 * u * c3;
+  const double* c = packed_.data() + 12 * k;
+  for (int i = 0; i < 3; ++i) {
+    const double c0 = c[i], c1 = c[3 + i], c2 = c[6 + i], c3 = c[9 + i];
+    p[i] = c0 + u * (c1 + u * (c2 + u * c3));
+    v[i] = c1 + u * (2.0 * c2 + 3.0 * u * c3);
+    a[i] = 2.0 * c2 + 6.0 * u * c3;
+  }
 }
 
 void ReferenceTrajectory::evaluate(double s, Vec3& position, Vec3& velocity) const noexcept {
@@ -407,40 +425,43 @@ void ReferenceTrajectory::evaluate(double s, Vec3& position, Vec3& velocity) con
 // Safeguarded Newton descent on f from s0 inside [lo, hi]. `edge` is set when the answer is not a
 // minimum of f on [0, S] as far as this search can tell: stuck at a window bound with f still
 // falling outward, or converged to a maximum.
-double ReferenceTrajectory::local_newton(const Vec3& x, double s0, double lo, double hi, bool& edge) const noexcept {
-  auto eval = [&](double s, double& f, double& g, double& gd) {
-    Vec3 p, v, a;
-    eval_segment(segment_of(s), s, p, v, a);
-    const Vec3 r = p - x;
-    f = r.squaredNorm();
-    g = r.dot(v);
-    gd = v.squaredNorm() + r.dot(a);
+double ReferenceTrajectory::local_newton(const Vec3& x, double s0, double lo, double hi, bool& edge, Vec3& p,
+                                         Vec3& v) const noexcept {
+  Vec3 acc;
+  double f, g, gd;
+  auto eval = [&](double s, Vec3& pp, Vec3& vv, double& ff, double& gg, double& ggd) {
+    eval_segment(segment_of(s), s, pp, vv, acc);
+    const Vec3 r = pp - x;
+    ff = r.squaredNorm();
+    gg = r.dot(vv);
+    ggd = vv.squaredNorm() + r.dot(acc);
   };
   double s = std::clamp(s0, lo, hi);
-  double f, g, gd;
-  eval(s, f, g, gd);
+  eval(s, p, v, f, g, gd);
   const double span = hi - lo;
   for (int it = 0; it < 100; ++it) {
     double step = gd > 0.0 ? -g / gd : (g > 0.0 ? -0.05 : 0.05) * span;
-    if (g == 0.0 && gd > 0.0) break;
+    // Newton converges quadratically: a predicted step below 1e-11 s leaves |g| ~ 1e-11 |gamma'|^2.
+    if (gd > 0.0 && std::abs(step) < 1e-11) break;
     double s_new = std::clamp(s + step, lo, hi);
     if (s_new == s) break;
+    Vec3 p_new, v_new;
     double f_new, g_new, gd_new;
-    eval(s_new, f_new, g_new, gd_new);
+    eval(s_new, p_new, v_new, f_new, g_new, gd_new);
     int backtrack = 0;
     while (f_new > f * (1.0 + 1e-14) + 1e-300 && backtrack < 60) {
       step *= 0.5;
       s_new = std::clamp(s + step, lo, hi);
-      eval(s_new, f_new, g_new, gd_new);
+      eval(s_new, p_new, v_new, f_new, g_new, gd_new);
       ++backtrack;
     }
     if (f_new > f * (1.0 + 1e-14) + 1e-300) break;
-    const double moved = std::abs(s_new - s);
     s = s_new;
+    p = p_new;
+    v = v_new;
     f = f_new;
     g = g_new;
     gd = gd_new;
-    if (moved <= 1e-15 * (1.0 + std::abs(s))) break;
   }
   const double S = duration();
   const bool at_lo = s <= lo && lo > 0.0 && g > 0.0;
@@ -474,9 +495,9 @@ double ReferenceTrajectory::minimize_on(const Vec3& x, double lo, double hi) con
     }
     if (g_prev < 0.0 && g >= 0.0) {
       bool edge = false;
-      const double sr = local_newton(x, 0.5 * (s_prev + sq), s_prev, sq, edge);
-      double fr, gr;
-      fg(sr, fr, gr);
+      Vec3 pr, vr;
+      const double sr = local_newton(x, 0.5 * (s_prev + sq), s_prev, sq, edge, pr, vr);
+      const double fr = (pr - x).squaredNorm();
       if (fr < best_f) {
         best_f = fr;
         best_s = sr;
@@ -526,15 +547,13 @@ Projection ReferenceTrajectory::project(const Vec3& x, ProjectionState& state) c
     const double w = projection_.local_window_s;
     const double lo = std::max(0.0, state.s_prev - w), hi = std::min(S, state.s_prev + w);
     bool edge = false;
-    s = local_newton(x, state.s_prev, lo, hi, edge);
+    s = local_newton(x, state.s_prev, lo, hi, edge, out.x_ref, out.xd_ref);
     if (edge) {
       need_global = true;
     } else {
       // Jump test: reject the local answer if it is more than jump_tolerance_m farther from x
       // than the best coarse scan sample. With d_local <= tolerance it passes without scanning.
-      Vec3 p, v;
-      evaluate(s, p, v);
-      const double d_local = (p - x).norm();
+      const double d_local = (out.x_ref - x).norm();
       if (d_local > projection_.jump_tolerance_m) {
         double best = std::numeric_limits<double>::infinity();
         for (long j = 0; j < scan_points_.rows(); ++j) {
@@ -547,9 +566,9 @@ Projection ReferenceTrajectory::project(const Vec3& x, ProjectionState& state) c
   if (need_global) {
     s = global_search(x);
     out.global = true;
+    evaluate(s, out.x_ref, out.xd_ref);  // Eq. (49)
   }
-  out.s = s;
-  evaluate(s, out.x_ref, out.xd_ref);  // Eq. (49)
+  out.s = s;  // (the local search leaves gamma(s*), gamma'(s*) in out: Eq. (49))
   state.s_prev = s;
   state.initialized = true;
   return out;

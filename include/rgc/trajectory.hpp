@@ -94,11 +94,16 @@ class ReferenceTrajectory {
   std::vector<double> scan_s_;
   Eigen::MatrixX3d scan_points_;
   double scan_gap_m_ = 0.0;
+  // Hot-path copy of the coefficients, 12 contiguous doubles per segment (c0xyz, c1xyz, c2xyz,
+  // c3xyz), and O(1) segment look-up when the knots are uniform.
+  std::vector<double> packed_;
+  bool uniform_knots_ = false;
+  double inv_knot_step_ = 0.0;
 
   void build_scan();
   int segment_of(double s) const noexcept;
   void eval_segment(int k, double s, Vec3& p, Vec3& v, Vec3& a) const noexcept;
-  double local_newton(const Vec3& x, double s0, double lo, double hi, bool& edge) const noexcept;
+  double local_newton(const Vec3& x, double s0, double lo, double hi, bool& edge, Vec3& p, Vec3& v) const noexcept;
   double minimize_on(const Vec3& x, double lo, double hi) const noexcept;
   double global_search(const Vec3& x) const noexcept;
 };
