@@ -361,13 +361,23 @@ void ComplianceEstimator::filter_step(double dt, const EstimatorInput& in) noexc
       !in.U_v_prev.allFinite()) {
     return;  // a non-finite input would poison the belief: skip this step
   }
-  // Prediction, Eqs. (17)-(18): log pi~_j = log sum_i exp(log pi_i + log T_ij).
+  // Prediction, Eqs. (17)-(18): log pi~_j = log sum_i exp(log pi_i + log T_ij), evaluated as
+  // m + log sum_i exp(log pi_i - m) T_ij with m = max log pi (4 exp, 4 log); when that sum
+  // underflows (a destination reachable only from a state of relative probability < e^-745), the
+  // exact log-sum-exp over log pi_i + log T_ij.
   const Mat4 T = transition_matrix(dt, in);
+  const double m = log_belief_.maxCoeff();
+  const Eigen::Vector4d w = (log_belief_.array() - m).exp();
   Eigen::Vector4d prior;
   for (int j = 0; j < 4; ++j) {
-    Eigen::Vector4d terms;
-    for (int i = 0; i < 4; ++i) terms[i] = T(i, j) > 0.0 ? log_belief_[i] + std::log(T(i, j)) : kNegInf;
-    prior[j] = log_sum_exp4(terms);
+    const double sum = w.dot(T.col(j));
+    if (sum > 0.0) {
+      prior[j] = m + std::log(sum);
+    } else {
+      Eigen::Vector4d terms;
+      for (int i = 0; i < 4; ++i) terms[i] = T(i, j) > 0.0 ? log_belief_[i] + std::log(T(i, j)) : kNegInf;
+      prior[j] = log_sum_exp4(terms);
+    }
   }
   // Update, Eq. (19): log pi_j = log pi~_j + log N(z; mu_j, Sigma_j) - log sum(...).
   const Eigen::Vector4d ll = log_likelihoods(dt, in);
