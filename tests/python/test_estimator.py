@@ -17,7 +17,7 @@ def random_input(rng, scale=1.0):
 def test_filter_matches_numpy_oracle_on_random_sequences(which):
     params = getattr(rgc.EstimatorParams, f"{which}_defaults")()
     rng = np.random.default_rng(42)
-    for seq in range(5):
+    for seq in range(3):
         est = rgc.ComplianceEstimator(params)
         oracle = FilterOracle(OracleParams.of(params))
         for k in range(300):

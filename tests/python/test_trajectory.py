@@ -1,24 +1,17 @@
 """rgc.ReferenceTrajectory / PassTracker against NumPy/SciPy oracles and the real reference path."""
 from __future__ import annotations
 
-import os
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 import rgc
 from rgc.reference.trajectory import SplineOracle, clamped_spline
 
-SHARED = Path(os.environ.get("RGC_SHARED_DIR", Path(__file__).resolve().parents[2] / ".." / "shared"))
-REFERENCE_CSV = SHARED / "data" / "reference_path.csv"
-
 
 @pytest.fixture(scope="module")
-def real():
-    if not REFERENCE_CSV.exists():
-        pytest.skip(f"shared reference path not found at {REFERENCE_CSV}")
-    return rgc.ReferenceTrajectory.from_csv(str(REFERENCE_CSV))
+def real(reference_csv):
+    """The real recorded path from the shared folder (conftest: `reference_csv`)."""
+    return rgc.ReferenceTrajectory.from_csv(str(reference_csv))
 
 
 def random_curve(rng, k=12):
@@ -54,7 +47,8 @@ def test_derivative_matches_central_differences(real):
     np.testing.assert_allclose((Pp - Pm) / (2 * h), V, atol=1e-7)
 
 
-def test_from_csv_real_path(real):
+def test_from_csv_real_path(real, reference_csv):
+    REFERENCE_CSV = reference_csv
     header = REFERENCE_CSV.read_text().splitlines()[0].split(",")
     raw = np.loadtxt(REFERENCE_CSV, delimiter=",", skiprows=1)
     assert raw.shape[0] == 495
