@@ -1,0 +1,60 @@
+"""The real-time loop's Python surface: histogram percentiles against NumPy, parameters, and the
+benchmark entry point (figures printed, never asserted)."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+import rgc
+from rgc.bench import main as bench_main
+
+
+def test_histogram_percentiles_match_numpy_nearest_rank():
+    rng = np.random.default_rng(3)
+    values = rng.lognormal(np.log(40_000), 1.2, 50_000).astype(np.int64)
+    h = rgc.LatencyHistogram(1000)
+    h.record(values)
+    assert h.count == len(values)
+    assert h.min_ns == values.min() and h.max_ns == values.max()
+    for p in (50, 99, 99.9):
+        exact = np.percentile(values, p, method="inverted_cdf")  # nearest rank
+        got = h.percentile(p)
+        width = max(1000.0, exact / 64.0)
+        assert exact <= got <= exact + width + 1, (p, exact, got)
+    lo, hi = h.bin_edges_ns(h.bin_index(123_456_789))
+    assert lo <= 123_456_789 < hi and (hi - lo) / lo <= 1 / 64
+
+
+def test_params_validate():
+    p = rgc.RealtimeLoopParams()
+    assert p.period_s == pytest.approx(0.002)
+    assert p.policy == rgc.RealtimePolicy.BestEffort
+    p.period_s = 1e-6
+    with pytest.raises(rgc.ConfigError, match="period"):
+        p.validate()
+    p = rgc.RealtimeLoopParams()
+    p.priority = 150
+    with pytest.raises(rgc.ConfigError, match="priority"):
+        p.validate()
+
+
+def test_bench_rt_runs_and_reports(capsys):
+    assert bench_main(["rt", "--seconds", "0.2", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert [r["rate_hz"] for r in result["runs"]] == [500.0, 1000.0]
+    for r in result["runs"]:
+        assert r["ticks"] == round(0.2 * r["rate_hz"])  # the task ends the loop after exactly n ticks
+        assert r["wake_latency"]["count"] == r["ticks"]
+        wl = r["wake_latency"]
+        assert wl["p50_us"] <= wl["p99_us"] <= wl["p99.9_us"] <= wl["max_us"]
+        assert isinstance(r["sched_fifo"], bool)
+        assert r["sched_fifo"] == ("SCHED_FIFO" not in r["grant_detail"])
+        assert not r["safety_stopped"]  # the benchmark tick is a sane guidance tick
+    assert bench_main(["rt", "--seconds", "0.1", "--rates", "250"]) == 0
+    assert "RT loop 250 Hz" in capsys.readouterr().out
+
+
+def test_bench_rt_rejects_bad_seconds():
+    with pytest.raises(rgc.InvalidArgument, match="seconds"):
+        bench_main(["rt", "--seconds", "0"])
