@@ -185,8 +185,6 @@ def cmd_trial(args) -> int:
     from .runner import default_participants, execute_trial
 
     cfg = study_config.load(args.config, params=args.params)
-    if args.participant >= cfg["study"]["participants"]:
-        cfg["study"]["participants"] = args.participant + 1
     fn = _trial_function(args)
     participants = default_participants(args.participant + 1, cfg["study"]["seed"], cfg["learner"])
     pid = protocol.participant_id(args.participant)
