@@ -92,7 +92,8 @@ RGC_EXPOSE(estimator, 10) {
   m.attr("COMPLIANCE_STATES") = py::make_tuple("(0,0)", "(0,1)", "(1,0)", "(1,1)");
 
   py::class_<EstimatorParams>(m, "EstimatorParams", "Parameters of the compliance filter (docs/estimator.md)")
-      .def(py::init<>())
+      .def(py::init([] { return EstimatorParams::paper_defaults(); }),
+           "EstimatorParams() is EstimatorParams.paper_defaults()")
       .def_static("paper_defaults", &EstimatorParams::paper_defaults,
                   "Tables 3-5, z = [e; ed] with the documented Gaussians, paper labeling and inputs")
       .def_static("prototype_defaults", &EstimatorParams::prototype_defaults,

@@ -46,7 +46,9 @@ struct EstimatorParams {
   ObservationFeatures features = ObservationFeatures::ErrorVector;
   TableLabeling labeling = TableLabeling::Paper;
   TransitionInput transition_input = TransitionInput::WrenchNorms;
-  Mat4 a, b, c;                           ///< Tables 3-5, as printed (rows X_{t-1}, columns X_t)
+  /// Tables 3-5, as printed (rows X_{t-1}, columns X_t). A default-constructed struct has zero
+  /// tables and empty Gaussians (validate() rejects it); start from paper_defaults().
+  Mat4 a = Mat4::Zero(), b = Mat4::Zero(), c = Mat4::Zero();
   std::array<ObsVec, kNumComplianceStates> mean;        ///< mu_ij, rgc state order
   std::array<ObsMat, kNumComplianceStates> covariance;  ///< Sigma_ij, rgc state order, SPD
   /// Prototype option: each covariance is scaled by cov_scale_ref_dt / dt before use (0 = off).

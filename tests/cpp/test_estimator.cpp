@@ -186,5 +186,6 @@ TEST(Estimator, ValidateNamesTheField) {
   EXPECT_NE(message(p).find("not symmetric"), std::string::npos);
   EXPECT_THROW(ComplianceEstimator{p}, rgc::ConfigError);
   EXPECT_EQ(message(EstimatorParams::paper_defaults()), "");
+  EXPECT_NE(message(EstimatorParams{}).find("estimator.mean[0]"), std::string::npos);  // empty Gaussians
   EXPECT_EQ(message(EstimatorParams::prototype_defaults()), "");
 }

@@ -219,3 +219,11 @@ def test_validate_names_the_field():
     p.covariance = cov
     with pytest.raises(rgc.ConfigError, match="not symmetric"):
         p.validate()
+
+
+def test_default_constructed_params_are_the_paper_defaults():
+    p, q = rgc.EstimatorParams(), rgc.EstimatorParams.paper_defaults()
+    np.testing.assert_array_equal(p.a, q.a)
+    assert p.features == rgc.ObservationFeatures.ErrorVector and p.labeling == rgc.TableLabeling.Paper
+    p.validate()
+    assert p.c[3, 3] == pytest.approx(4.6947365)  # Table 5, (1,1) -> (1,1)
