@@ -62,6 +62,32 @@ class BenchTask final : public LoopTask {
   double t_ = 0.0;
 };
 
+// rgc.RealtimeLoop in Python: the stepping style (read_once / write_once) on the monotonic or a
+// fake clock, for Python-side loops (a hardware backend's own loop, tests). The robot may be a
+// C++ robot (SimulatedUR5) or a Python subclass of rgc.RobotInterface.
+struct PyRealtimeLoop {
+  std::shared_ptr<RobotInterface> robot;
+  std::unique_ptr<Clock> clock;
+  FakeClock* fake = nullptr;
+  std::unique_ptr<RealtimeLoop> loop;
+};
+
+py::dict histogram_dict(const LatencyHistogram& h);
+
+py::dict statistics_dict(const LoopStatistics& s) {
+  py::dict d;
+  d["ticks"] = s.ticks;
+  d["overruns"] = s.overruns;
+  d["missed_periods"] = s.missed_periods;
+  d["max_consecutive_overruns"] = s.max_consecutive_overruns;
+  d["events_received"] = s.events_received;
+  d["timing_dropped"] = s.timing_dropped;
+  d["stop_reason"] = s.stop_reason;
+  d["wake_latency"] = histogram_dict(s.wake_latency);
+  d["compute"] = histogram_dict(s.compute);
+  return d;
+}
+
 py::dict histogram_dict(const LatencyHistogram& h) {
   py::dict d;
   d["count"] = h.count();
@@ -135,6 +161,84 @@ RGC_EXPOSE(rt, 40) {
         if (i < 0 || i >= LatencyHistogram::kBins) throw InvalidArgument("bin index out of range");
         return py::make_tuple(h.bin_lower(i).count(), h.bin_upper(i).count());
       });
+
+  py::class_<PyRealtimeLoop>(
+      m, "RealtimeLoop",
+      "The real-time loop in stepping style: read_once() waits for the next absolute deadline and reads the robot, "
+      "write_once(cmd) writes and accounts (overruns skipped and counted; k in a row stop the robot). If the robot "
+      "raises, it is stopped first, then the error propagates. clock='monotonic' or 'fake' (tests).")
+      .def(py::init([](std::shared_ptr<RobotInterface> robot, const RealtimeLoopParams& params, const std::string& clock) {
+             if (!robot) throw InvalidArgument("robot must be an rgc.RobotInterface");
+             auto p = std::make_unique<PyRealtimeLoop>();
+             p->robot = std::move(robot);
+             if (clock == "fake") {
+               auto f = std::make_unique<FakeClock>();
+               p->fake = f.get();
+               p->clock = std::move(f);
+             } else if (clock == "monotonic") {
+               p->clock = std::make_unique<MonotonicClock>();
+             } else {
+               throw InvalidArgument("clock must be 'monotonic' or 'fake', got '" + clock + "'");
+             }
+             p->loop = std::make_unique<RealtimeLoop>(*p->robot, *p->clock, params);
+             return p;
+           }),
+           py::arg("robot"), py::arg("params") = RealtimeLoopParams(), py::arg("clock") = "monotonic")
+      .def(
+          "read_once",
+          [](PyRealtimeLoop& l) {
+            RobotState out;
+            {
+              py::gil_scoped_release release;  // sleeping until the deadline must not hold the GIL
+              out = l.loop->read_once();
+            }
+            return out;
+          },
+          "wait for the next deadline, read the robot; returns the RobotState")
+      .def(
+          "write_once",
+          [](PyRealtimeLoop& l, const RobotCommand& c) {
+            py::gil_scoped_release release;
+            return l.loop->write_once(c);
+          },
+          py::arg("command"), "write the command; False once k overruns in a row have stopped the robot")
+      .def_property_readonly("tick", [](const PyRealtimeLoop& l) { return l.loop->context().tick; })
+      .def_property_readonly("scheduled_s",
+                             [](const PyRealtimeLoop& l) { return std::chrono::duration<double>(l.loop->context().scheduled).count(); },
+                             "[s] this tick's deadline since the loop start")
+      .def_property_readonly("dt", [](const PyRealtimeLoop& l) { return l.loop->context().dt; },
+                             "[s] scheduled time since the previous tick")
+      .def_property_readonly("wake_latency_s", [](const PyRealtimeLoop& l) {
+        return std::chrono::duration<double>(l.loop->context().wake_latency).count();
+      })
+      .def("advance_fake_clock",
+           [](PyRealtimeLoop& l, double seconds) {
+             if (l.fake == nullptr) throw InvalidArgument("advance_fake_clock needs clock='fake'");
+             l.fake->advance(Nanoseconds(static_cast<std::int64_t>(std::llround(seconds * 1e9))));
+           },
+           py::arg("seconds"), "let fake time pass (a tick's compute time in a test)")
+      .def(
+          "push_utterance",
+          [](PyRealtimeLoop& l, const std::string& text, double onset, double duration, int words, int category) {
+            return l.loop->push_event(LoopEvent::make_utterance(text.c_str(), onset, duration,
+                                                                static_cast<std::uint16_t>(words),
+                                                                static_cast<std::uint8_t>(category)));
+          },
+          py::arg("text"), py::arg("onset"), py::arg("duration"), py::arg("words"), py::arg("category") = 0)
+      .def(
+          "poll_utterance",
+          [](PyRealtimeLoop& l) -> py::object {
+            LoopEvent e;
+            while (l.loop->poll_event(e)) {
+              if (e.kind == LoopEventKind::Utterance) {
+                return py::make_tuple(std::string(e.utterance.text), e.utterance.onset, e.utterance.duration,
+                                      e.utterance.words, e.utterance.category);
+              }
+            }
+            return py::none();
+          },
+          "(text, onset, duration, words, category) of the next queued utterance, or None")
+      .def_property_readonly("statistics", [](const PyRealtimeLoop& l) { return statistics_dict(l.loop->statistics()); });
 
   m.def(
       "_bench_rt",

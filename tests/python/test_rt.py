@@ -58,3 +58,65 @@ def test_bench_rt_runs_and_reports(capsys):
 def test_bench_rt_rejects_bad_seconds():
     with pytest.raises(rgc.InvalidArgument, match="seconds"):
         bench_main(["rt", "--seconds", "0"])
+
+
+def test_stepping_loop_on_fake_clock_with_simulated_arm():
+    p = rgc.RealtimeLoopParams()
+    p.max_consecutive_overruns = 3
+    sp = rgc.SimulatedUR5Params()
+    sp.step_on_write_dt = 0.002
+    robot = rgc.SimulatedUR5(rgc.RobotModel.ur5e(), sp)
+    loop = rgc.RealtimeLoop(robot, p, clock="fake")
+    for k in range(5):
+        state = loop.read_once()
+        assert loop.scheduled_s == pytest.approx(0.002 * (k + 1))
+        assert state.sequence == robot.sequence
+        loop.advance_fake_clock(0.0001)
+        assert loop.write_once(rgc.RobotCommand.speed_l([0.01, 0, 0, 0, 0, 0]))
+    # Three ticks of 5 ms each: overruns, skipped periods, then the controlled stop.
+    results = []
+    for _ in range(3):
+        loop.read_once()
+        loop.advance_fake_clock(0.005)
+        results.append(loop.write_once(rgc.RobotCommand.speed_l([0.01, 0, 0, 0, 0, 0])))
+    assert results == [True, True, False]
+    s = loop.statistics
+    assert s["overruns"] == 3 and s["missed_periods"] == 6
+    assert s["stop_reason"] == rgc.StopReason.Overruns
+    assert robot.command.kind == rgc.CommandKind.Stop  # the loop stopped the robot
+    assert loop.push_utterance("move left", 1.0, 0.8, 2)
+    assert loop.poll_utterance() == ("move left", 1.0, 0.8, 2, 0)
+
+
+def test_python_robot_raising_is_stopped_first():
+    class FlakyBackend(rgc.RobotInterface):
+        def __init__(self):
+            super().__init__()
+            self.log = []
+
+        def n_joints(self):
+            return 6
+
+        def read_state(self):
+            self.log.append("read")
+            if len(self.log) > 3:
+                raise ConnectionError("RTDE socket closed")
+            s = rgc.RobotState(6)
+            s.sequence = len(self.log)
+            return s
+
+        def write_command(self, command):
+            self.log.append("write")
+
+        def stop(self):
+            self.log.append("stop")
+
+    robot = FlakyBackend()
+    loop = rgc.RealtimeLoop(robot, rgc.RealtimeLoopParams(), clock="fake")
+    assert loop.read_once().sequence == 1
+    loop.write_once(rgc.RobotCommand.stop())
+    loop.read_once()
+    with pytest.raises(ConnectionError, match="RTDE socket closed"):
+        loop.read_once()
+    assert robot.log == ["read", "write", "read", "read", "stop"]
+    assert loop.statistics["stop_reason"] == rgc.StopReason.RobotException
