@@ -606,3 +606,21 @@ def test_trial_cli_without_a_robot_is_one_line(tmp_path):
     assert ("pip install 'rgc[ur]'" in lines[0]) or ("no UR robot at 127.0.0.1" in lines[0])
     assert not out.exists()
 
+
+
+def test_rt_priority_is_requested_reported_and_restored():
+    import os
+
+    before = os.sched_getscheduler(0)
+    double = URRTDEDouble()
+    robot = make_robot(double, zero_ft=False, rt_priority=10)
+    policies = []
+    result = run_loop(robot, lambda k, s, dt: policies.append(os.sched_getscheduler(0)) or [0.0] * 6, max_periods=3)
+    (ev,) = [e for e in result.events if e.get("name") == "rt_priority"]
+    assert ev["priority"] == 10
+    assert policies == [os.SCHED_FIFO] * 3 if ev["granted"] else policies == [before] * 3
+    assert os.sched_getscheduler(0) == before
+    # ur_rtde's own threads get the priority too
+    assert [a[2] for i, m, a in double.calls if m == "__init__" and i != "dashboard"] == [10, 10]
+    with pytest.raises(rgc.ConfigError, match="rt_priority"):
+        URConfig(host="h", rt_priority=120).validate()

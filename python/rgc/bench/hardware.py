@@ -31,6 +31,8 @@ def add_arguments(parser) -> None:
                         default="controller" if hasattr(rgc, "GuidanceController") else "zero",
                         help="controller: rgc.GuidanceController inside (the default when installed); "
                              "zero: the path alone")
+    parser.add_argument("--rt-priority", type=int, default=0,
+                        help="SCHED_FIFO priority of the loop thread (0 = ordinary scheduling; default)")
 
 
 def _percentiles_us(x: np.ndarray) -> dict:
@@ -54,7 +56,8 @@ def run(args) -> dict:
 
     version = "URSoftware 5.11.1" if args.robot == "ur5e" else "URSoftware 3.15.7"
     double = URRTDEDouble(rate_hz=rate, realtime=True, force=person, polyscope_version=version)
-    robot = URRobot(URConfig(robot=args.robot, host="bench", zero_ft=False), control_factory=double.control_factory,
+    robot = URRobot(URConfig(robot=args.robot, host="bench", zero_ft=False, rt_priority=args.rt_priority),
+                    control_factory=double.control_factory,
                     receive_factory=double.receive_factory, dashboard_factory=double.dashboard_factory)
     robot.connect()
     tick_name = args.tick
@@ -76,7 +79,10 @@ def run(args) -> dict:
         raise result.error
     period = 1.0 / rate
     spacing = np.diff(stamps[: result.periods])
+    granted = [e.get("granted") for e in result.events if e.get("name") == "rt_priority"]
     return {
+        "rt_priority": args.rt_priority,
+        "rt_granted": bool(granted and granted[0]),
         "robot": args.robot,
         "rate_hz": rate,
         "tick": tick_name,
@@ -99,5 +105,7 @@ def format(result: dict) -> str:
         row("|period - nominal|", result["period_error_us"]),
         ("overruns", f"{result['overruns']} of {result['periods']} periods over {result['budget_us']:.0f} us"),
     ]
+    sched = (f"SCHED_FIFO {result['rt_priority']}" + ("" if result["rt_granted"] else " refused: ordinary"))\
+        if result["rt_priority"] else "ordinary scheduling"
     return format_table(f"hardware path ({result['robot']} {result['rate_hz']:g} Hz, tick = {result['tick']}, "
-                        "ur_rtde test double in real time)", rows)
+                        f"{sched}, ur_rtde test double in real time)", rows)

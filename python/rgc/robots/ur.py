@@ -99,6 +99,8 @@ class URConfig:
     force_smoothing_tau_s: float = 0.0    # [s] exponential smoothing time constant; 0 = off
     orientation_gain: float = 1.0         # [1/s] hold the start orientation: w = k * rotvec(R0 R^T)
     max_consecutive_overruns: int = 10    # loop bodies in a row longer than a period -> stop
+    rt_priority: int = 0                  # SCHED_FIFO priority of the loop thread and ur_rtde's threads
+                                          # (1-99; 0 = ordinary scheduling); best effort, reported
     reference_csv: str | None = None      # recorded path (base frame) for real trials; None: built-in exercise
     safety: dict = field(default_factory=dict)  # rgc.SafetyParams fields (+ workspace_lower/upper)
 
@@ -142,6 +144,8 @@ class URConfig:
                 bad(name, "must be a finite number >= 0")
         if self.max_consecutive_overruns < 1:
             bad("max_consecutive_overruns", "must be >= 1")
+        if not (isinstance(self.rt_priority, int) and 0 <= self.rt_priority <= 99):
+            bad("rt_priority", "must be an integer in [0, 99]")
         safety_params(self.safety)
         return self
 
@@ -202,14 +206,16 @@ def _import_ur_rtde(module: str):
             f"ur_rtde is not installed ({exc.name or module} missing): pip install 'rgc[ur]'") from None
 
 
-def real_control_factory(hostname: str, frequency: float):
+def real_control_factory(hostname: str, frequency: float, rt_priority: int = 0):
     """``rtde_control.RTDEControlInterface(hostname, frequency)`` (uploads ur_rtde's control script)."""
-    return _import_ur_rtde("rtde_control").RTDEControlInterface(hostname, frequency)
+    kw = {"rt_priority": rt_priority} if rt_priority else {}
+    return _import_ur_rtde("rtde_control").RTDEControlInterface(hostname, frequency, **kw)
 
 
-def real_receive_factory(hostname: str, frequency: float):
+def real_receive_factory(hostname: str, frequency: float, rt_priority: int = 0):
     """``rtde_receive.RTDEReceiveInterface(hostname, frequency)``."""
-    return _import_ur_rtde("rtde_receive").RTDEReceiveInterface(hostname, frequency)
+    kw = {"rt_priority": rt_priority} if rt_priority else {}
+    return _import_ur_rtde("rtde_receive").RTDEReceiveInterface(hostname, frequency, **kw)
 
 
 def real_dashboard_factory(hostname: str):
@@ -441,9 +447,10 @@ class URRobot(rgc.RobotInterface):
                 f"the robot at {cfg.host} runs {self.controller_version} ({series}), "
                 f"but --robot {cfg.robot} ({SERIES[cfg.robot]}) was given")
         try:
-            self.receive = self._receive_factory(cfg.host, self.rate_hz)
+            kw = {"rt_priority": cfg.rt_priority} if cfg.rt_priority else {}
+            self.receive = self._receive_factory(cfg.host, self.rate_hz, **kw)
             if control:
-                self.control = self._control_factory(cfg.host, self.rate_hz)
+                self.control = self._control_factory(cfg.host, self.rate_hz, **kw)
         except RuntimeError as exc:
             self.close()
             raise HardwareError(f"ur_rtde could not connect to {cfg.host}: {exc}") from None
@@ -626,6 +633,37 @@ class LoopResult:
 Tick = Callable[[int, URState, float], Sequence[float] | None]
 
 
+class _RealtimePriority:
+    """While active, the calling thread runs SCHED_FIFO at `priority` if the OS grants it (Linux;
+    root or CAP_SYS_NICE / an rtprio limit); otherwise it stays as it is. `granted` says which."""
+
+    def __init__(self, priority: int) -> None:
+        self.priority = priority
+        self.granted = False
+        self._previous = None
+
+    def __enter__(self):
+        import os
+
+        if self.priority > 0 and hasattr(os, "sched_setscheduler"):
+            try:
+                self._previous = (os.sched_getscheduler(0), os.sched_getparam(0))
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.priority))
+                self.granted = True
+            except OSError:
+                self.granted = False
+        return self
+
+    def __exit__(self, *exc) -> None:
+        import os
+
+        if self.granted and self._previous is not None:
+            try:
+                os.sched_setscheduler(0, self._previous[0], self._previous[1])
+            except OSError:
+                pass
+
+
 class _SigtermToStop:
     """While active (main thread only), SIGTERM sets a flag the loop checks once a period."""
 
@@ -711,8 +749,11 @@ def run_loop(robot: URRobot, tick: Tick, *, max_periods: int, zero: bool | None 
     gc_was_enabled = gc.isenabled()
     perf = time.perf_counter
     try:
-        with _SigtermToStop() as sigterm:
+        with _SigtermToStop() as sigterm, _RealtimePriority(cfg.rt_priority) as rt:
             gc.disable()
+            if cfg.rt_priority:
+                events.append({"type": "phase", "name": "rt_priority", "priority": cfg.rt_priority,
+                               "granted": rt.granted})
             robot.prepare()
             events.append({"type": "phase", "name": "watchdog", "watchdog_hz": cfg.watchdog_hz})
             if cfg.zero_ft if zero is None else zero:

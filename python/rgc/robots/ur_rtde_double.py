@@ -95,11 +95,11 @@ class URRTDEDouble:
         self._log = open(log_path, "a", buffering=1) if log_path else None
 
     # -- factories with the constructor signatures of ur_rtde ------------------------------------
-    def control_factory(self, hostname: str, frequency: float = -1.0, *args, **kwargs) -> "FakeRTDEControlInterface":
-        return FakeRTDEControlInterface(self, hostname, frequency)
+    def control_factory(self, hostname: str, frequency: float = -1.0, rt_priority: int = 0) -> "FakeRTDEControlInterface":
+        return FakeRTDEControlInterface(self, hostname, frequency, rt_priority=rt_priority)
 
-    def receive_factory(self, hostname: str, frequency: float = -1.0, *args, **kwargs) -> "FakeRTDEReceiveInterface":
-        return FakeRTDEReceiveInterface(self, hostname, frequency)
+    def receive_factory(self, hostname: str, frequency: float = -1.0, rt_priority: int = 0) -> "FakeRTDEReceiveInterface":
+        return FakeRTDEReceiveInterface(self, hostname, frequency, rt_priority=rt_priority)
 
     def dashboard_factory(self, hostname: str, port: int = 29999, verbose: bool = False) -> "FakeDashboardClient":
         return FakeDashboardClient(self, hostname)
@@ -190,8 +190,8 @@ class _Pacer:
 class FakeRTDEControlInterface(_Pacer):
     """Test double of ``rtde_control.RTDEControlInterface`` (the methods rgc calls)."""
 
-    def __init__(self, robot: URRTDEDouble, hostname: str, frequency: float = -1.0) -> None:
-        robot.record("control", "__init__", (hostname, frequency))
+    def __init__(self, robot: URRTDEDouble, hostname: str, frequency: float = -1.0, *, rt_priority: int = 0) -> None:
+        robot.record("control", "__init__", (hostname, frequency, rt_priority))
         if robot.unreachable:
             raise RuntimeError(f"Error: Could not connect to: {hostname} at 30004, verify the IP")
         super().__init__(robot, "control")
@@ -262,8 +262,8 @@ class FakeRTDEControlInterface(_Pacer):
 class FakeRTDEReceiveInterface(_Pacer):
     """Test double of ``rtde_receive.RTDEReceiveInterface`` (the methods rgc calls)."""
 
-    def __init__(self, robot: URRTDEDouble, hostname: str, frequency: float = -1.0) -> None:
-        robot.record("receive", "__init__", (hostname, frequency))
+    def __init__(self, robot: URRTDEDouble, hostname: str, frequency: float = -1.0, *, rt_priority: int = 0) -> None:
+        robot.record("receive", "__init__", (hostname, frequency, rt_priority))
         if robot.unreachable:
             raise RuntimeError(f"Error: Could not connect to: {hostname} at 30004, verify the IP")
         super().__init__(robot, "receive")
