@@ -31,6 +31,8 @@ def add_arguments(parser) -> None:
                         default="controller" if hasattr(rgc, "GuidanceController") else "zero",
                         help="controller: rgc.GuidanceController inside (the default when installed); "
                              "zero: the path alone")
+    parser.add_argument("--telemetry", action="store_true",
+                        help="also record the trial telemetry (TelemetryRecorder + TrialWriter, controller tick)")
     parser.add_argument("--rt-priority", type=int, default=0,
                         help="SCHED_FIFO priority of the loop thread (0 = ordinary scheduling; default)")
 
@@ -74,7 +76,22 @@ def run(args) -> dict:
         stamps[k] = perf()
         return tick(k, state, dt)
 
-    result = run_loop(robot, timed, max_periods=n)
+    on_period = None
+    writer = None
+    if args.telemetry and tick_name == "controller":
+        import tempfile
+
+        from rgc.robots.trial import TelemetryRecorder
+        from rgc.sim.telemetry import TrialWriter
+
+        writer = TrialWriter(tempfile.mkdtemp(prefix="rgc-bench-hw-"))
+        on_period = TelemetryRecorder(writer, tick)
+    try:
+        result = run_loop(robot, timed, max_periods=n, on_period=on_period)
+    finally:
+        if writer is not None:
+            on_period.flush()
+            writer.close()
     if result.error is not None:
         raise result.error
     period = 1.0 / rate
@@ -88,7 +105,9 @@ def run(args) -> dict:
         "tick": tick_name,
         "periods": result.periods,
         "overruns": result.overruns,
+        "telemetry": bool(on_period is not None),
         "body_us": _percentiles_us(result.body_s),
+        "work_us": _percentiles_us(result.work_s),
         "period_us": _percentiles_us(spacing),
         "period_error_us": _percentiles_us(np.abs(spacing - period)),
         "budget_us": period * 1e6,
@@ -100,7 +119,8 @@ def format(result: dict) -> str:
         return (name, f"p50 {d['p50']:8.1f} us   p99 {d['p99']:8.1f} us   max {d['max']:8.1f} us")
 
     rows = [
-        row("loop body", result["body_us"]),
+        row("read -> speedL", result["body_us"]),
+        row("whole period work", result["work_us"]),
         row("period", result["period_us"]),
         row("|period - nominal|", result["period_error_us"]),
         ("overruns", f"{result['overruns']} of {result['periods']} periods over {result['budget_us']:.0f} us"),
@@ -108,4 +128,5 @@ def format(result: dict) -> str:
     sched = (f"SCHED_FIFO {result['rt_priority']}" + ("" if result["rt_granted"] else " refused: ordinary"))\
         if result["rt_priority"] else "ordinary scheduling"
     return format_table(f"hardware path ({result['robot']} {result['rate_hz']:g} Hz, tick = {result['tick']}, "
-                        f"{sched}, ur_rtde test double in real time)", rows)
+                        f"{sched}{', telemetry' if result['telemetry'] else ''}, ur_rtde test double in real time)",
+                        rows)

@@ -53,7 +53,8 @@ class ControllerTick:
     def __init__(self, controller) -> None:
         self.controller = controller
         self.out = controller.make_output()
-        self.measurement = rgc.Measurement()
+        zero = np.zeros(3)
+        self.measurement = rgc.Measurement(0.0, zero, zero, zero)
         self.twist = np.zeros(6)
 
     def __call__(self, k: int, state: URState, dt: float):
@@ -183,7 +184,7 @@ def hardware_trial_function(cfg: URConfig, *, dry_run: bool = False, control_fac
                         dashboard_factory=dashboard_factory, dry_run=dry_run)
         robot.connect()
         try:
-            start = robot.read_state()
+            start = robot.read_sample()
             trajectory = default_trajectory(start.tcp_position(), reference, int(sim.get("reference_seed", 0)))
             tick = ControllerTick(rgc.GuidanceController(params, trajectory))
         except BaseException:

@@ -619,7 +619,8 @@ class LoopResult:
     reason: str                     # completed | fault | sigterm | interrupted | exception
     periods: int                    # control periods run
     duration_s: float               # [s] robot time from the first to the last sample
-    body_s: np.ndarray              # [s] per period: read + tick + checks + speedL (perf_counter)
+    body_s: np.ndarray              # [s] per period: from the read to speedL + kickWatchdog (perf_counter)
+    work_s: np.ndarray              # [s] per period: body_s + on_period (telemetry); > period = overrun
     overruns: int                   # periods whose body took longer than a period
     events: list[dict]              # phase and fault events (events.jsonl objects)
     error: BaseException | None = None
@@ -732,6 +733,7 @@ def run_loop(robot: URRobot, tick: Tick, *, max_periods: int, zero: bool | None 
     period = robot.period_s
     events: list[dict] = []
     body = np.zeros(max_periods)
+    work = np.zeros(max_periods)
     state = URState()
     layer = rgc.SafetyLayer(safety_params(cfg.safety))
     raw = rgc.RobotState(6)
@@ -810,7 +812,11 @@ def run_loop(robot: URRobot, tick: Tick, *, max_periods: int, zero: bool | None 
                 control.kickWatchdog()
                 b = perf() - b0
                 body[k] = b
-                if b > period:
+                if on_period is not None:
+                    on_period(k, state, requested, sent, status, b)
+                w = perf() - b0
+                work[k] = w
+                if w > period:
                     overruns += 1
                     consecutive += 1
                     if consecutive >= cfg.max_consecutive_overruns:
@@ -820,16 +826,12 @@ def run_loop(robot: URRobot, tick: Tick, *, max_periods: int, zero: bool | None 
                                                   f"{period * 1e3:.1f} ms; trial stopped"})
                 else:
                     consecutive = 0
-                if on_period is not None:
-                    on_period(k, state, requested, sent, status, b)
                 k += 1
                 control.waitPeriod(t_start)
     except TrialStop as stop:
         reason = stop.reason
         if stop.event is not None:
             events.append(stop.event)
-        if reason == "fault" and k < max_periods:
-            body[k] = 0.0
     except KeyboardInterrupt as exc:
         reason, error = "interrupted", exc
         events.append({"type": "phase", "name": "interrupted"})
@@ -843,5 +845,5 @@ def run_loop(robot: URRobot, tick: Tick, *, max_periods: int, zero: bool | None 
             gc.enable()
     events.append({"type": "phase", "name": "stopped", "reason": reason, "periods": k})
     duration = (t_last - t_first) if t_first is not None and t_last is not None else 0.0
-    return LoopResult(reason=reason, periods=k, duration_s=duration, body_s=body[:k], overruns=overruns,
+    return LoopResult(reason=reason, periods=k, duration_s=duration, body_s=body[:k], work_s=work[:k], overruns=overruns,
                       events=events, error=error)
