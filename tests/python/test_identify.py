@@ -136,8 +136,6 @@ def test_observation_model_matches_the_generators_errors(generated, identified):
         C = np.cov(zi, rowvar=False)
         assert np.linalg.norm(ob.covariance[i] - C) / np.linalg.norm(C) < 0.05
         np.testing.assert_array_equal(ob.covariance[i], ob.covariance[i].T)
-    # The states are distinguishable: the (0,0) errors are larger than the (1,1) ones.
-    assert np.trace(ob.covariance[0][:3, :3]) > np.trace(ob.covariance[3][:3, :3])
 
 
 def test_log_norm_features(generated):

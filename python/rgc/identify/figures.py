@@ -31,7 +31,7 @@ def _dominant_axis(y: np.ndarray) -> int:
 
 def _fit_timeseries(plt, path, title, t, y, y_hat, measured_label, predicted_label):
     j = _dominant_axis(y)
-    fig, ax = plt.subplots(figsize=(9, 3.5))
+    fig, ax = plt.subplots(figsize=(9, 3.8))
     ax.plot(t - t[0], y[:, j], lw=1.0, label=measured_label)
     ax.plot(t - t[0], y_hat[:, j], lw=1.0, label=predicted_label)
     ax.set_xlabel("t [s]")
@@ -82,7 +82,7 @@ def write_figures(result, out_dir: str, truth=None) -> list[str]:
     y = d.y.reshape(-1)
     idx = _subsample(len(y))
     fig, ax = plt.subplots(figsize=(6, 5))
-    ax.scatter(xd[idx], y[idx], s=2, alpha=0.3, label="samples (all axes)")
+    ax.scatter(xd[idx], y[idx], s=2, alpha=0.3, label="samples (all axes)", rasterized=True)
     lim = np.array([xd.min(), xd.max()])
     ax.plot(lim, B * lim, color="red", lw=2, label=f"B = {B:.2f} N s/m (R^2 = {d.r2:.3f})")
     ax.set_xlabel("xd [m/s]")
@@ -106,7 +106,7 @@ def write_figures(result, out_dir: str, truth=None) -> list[str]:
         K, Bd = fit.coefficients
         _fit_timeseries(plt, out(fname),
                         f"{cond} ({os.path.basename(te.name)}): K_{label} = {K:.2f} N/m, "
-                        f"B_{label} = {Bd:.2f} N s/m (R^2 = {fit.r2:.3f} over all {cond} trials)",
+                        f"B_{label} = {Bd:.2f} N s/m\n(R^2 = {fit.r2:.3f} over all {cond} trials)",
                         te.kin.t, M * te.kin.xdd + B * te.kin.xd, K * te.e + Bd * te.ed,
                         "M xdd + B xd (measured)", f"K_{label} e + B_{label} ed (predicted)")
 
@@ -149,12 +149,13 @@ def write_figures(result, out_dir: str, truth=None) -> list[str]:
         fig, axs = plt.subplots(2, 2, figsize=(10, 7))
         for i, ax in enumerate(axs.ravel()):
             zi = ob.z[ob.state == i]
-            for c in comps:
+            for n_c, c in enumerate(comps):
                 name = (f"{label}_{AXES[c % 3]}" if ob.features == "error_vector" else f"log|{label}|")
-                ax.hist(zi[:, c], bins=60, density=True, alpha=0.35, label=name)
+                color = f"C{n_c}"
+                ax.hist(zi[:, c], bins=60, density=True, alpha=0.35, color=color, label=name)
                 mu, sd = ob.mean[i, c], np.sqrt(ob.covariance[i, c, c])
                 g = np.linspace(mu - 4 * sd, mu + 4 * sd, 200)
-                ax.plot(g, np.exp(-0.5 * ((g - mu) / sd) ** 2) / (sd * np.sqrt(2 * np.pi)), lw=1.5)
+                ax.plot(g, np.exp(-0.5 * ((g - mu) / sd) ** 2) / (sd * np.sqrt(2 * np.pi)), lw=1.5, color=color)
             ax.set_title(f"state (P,V) = {STATE_NAMES[i]}, n = {ob.counts[i]}", fontsize=9)
             ax.legend(fontsize=7)
         unit = "[m]" if label == "e" else "[m/s]"
@@ -168,7 +169,7 @@ def write_figures(result, out_dir: str, truth=None) -> list[str]:
     fig, axs = plt.subplots(2, 2, figsize=(10, 8))
     for i, ax in enumerate(axs.ravel()):
         zi = ob.z[ob.state == i]
-        idx = _subsample(len(zi), 5000)
+        idx = _subsample(len(zi), 2000)
         ax.scatter(zi[idx, i0], zi[idx, i1], s=2, alpha=0.3)
         mu = ob.mean[i, [i0, i1]]
         C = ob.covariance[i][np.ix_([i0, i1], [i0, i1])]
@@ -184,6 +185,6 @@ def write_figures(result, out_dir: str, truth=None) -> list[str]:
         ax.set_title(f"state (P,V) = {STATE_NAMES[i]}", fontsize=9)
     fig.suptitle("Observation model: joint density of two features with the fitted Gaussian (Eq. 63)")
     fig.tight_layout()
-    fig.savefig(out("fig27_observation_2d.png"), dpi=100)
+    fig.savefig(out("fig27_observation_2d.png"), dpi=80)
     plt.close(fig)
     return written

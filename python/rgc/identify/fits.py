@@ -117,7 +117,7 @@ def _fit_row(u: np.ndarray, y: np.ndarray, ridge: float):
 
 
 def fit_transitions(prev: np.ndarray, nxt: np.ndarray, up: np.ndarray, uv: np.ndarray,
-                    ridge: float = 1e-4) -> TransitionFit:
+                    ridge: float = 1e-7) -> TransitionFit:
     """Eqs. (60)-(62) by maximum likelihood, one softmax regression per prior state X_{t-1}.
 
     ``prev``/``nxt`` (N,) are X_{t-1}, X_t; ``up``/``uv`` (N,) are |U_p|, |U_v| at t-1 [N]. The

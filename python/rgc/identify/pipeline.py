@@ -27,7 +27,7 @@ class IdentificationOptions:
     samples_per_cycle: int = 1000        #: N of A.1
     end_tolerance_s: float = 0.1         #: [s] pass turn tolerance in s* (controller's PassTracker)
     end_tolerance_m: float = 0.005       #: [m] pass turn tolerance in distance to the end (PassRule)
-    ridge: float = 1e-4                  #: ridge of the transition regressions (gauge fixing)
+    ridge: float = 1e-7                  #: ridge of the transition regressions (gauge fixing only)
     reference: object | None = None      #: a given gamma (skips A.1), e.g. ReferenceTrajectory.from_csv
     progress: Callable[[str], None] | None = None  #: receives progress messages
 

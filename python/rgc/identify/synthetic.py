@@ -111,9 +111,9 @@ class SyntheticParams:
     #: half its mean length and misaligns the cycles (docs/identify.md shows the effect)
     reference_rest_s: tuple = (0.0, 0.0)
     reference_tempo_std: float = 0.08  #: relative std of the duration of each half cycle
-    reference_deviation_m: float = 0.002  #: std [m] of each cycle's smooth spatial deviation
-    pd_trials: int = 6                #: trials each of physical_only and verbal_only
-    pd_round_trips: float = 0.75      #: out-and-back passes per physical/verbal trial
+    reference_deviation_m: float = 0.001  #: std [m] of each cycle's smooth spatial deviation
+    pd_trials: int = 10               #: trials each of physical_only and verbal_only
+    pd_round_trips: float = 0.4       #: out-and-back passes per physical/verbal trial
     combined_trials: int = 8
     combined_duration_s: float = 60.0
     position_noise_m: float = 1e-4
@@ -253,9 +253,11 @@ def _pd_trial(p: SyntheticParams, ref: SplineReference, K: float, Bd: float, con
     # point of the path (the excitation is the decay of the offset start and the tracking lag).
     rate = Bd / (p.B + Bd)
     n = int(p.pd_round_trips * 2 * S / rate / dt) + int(2.0 / dt)
-    s_start = float(rng.uniform(0.1, 0.9) * S)
-    x0 = ref.evaluate_many(np.array([s_start]))[0][0]
+    s_start = float(rng.uniform(0.2, 0.8) * S)
+    g0, v0 = ref.evaluate_many(np.array([s_start]))
+    x0, tangent = g0[0], v0[0] / np.linalg.norm(v0[0])
     d = rng.standard_normal(3)
+    d -= (d @ tangent) * tangent  # offset normal to gamma: the projection starts at s_start
     x = [float(v) for v in x0 + p.start_offset_m * rng.uniform(0.5, 1.0) * d / np.linalg.norm(d)]
     xd = [float(v) for v in rng.normal(0.0, 0.03, 3)]  # [m/s]
     delta = [0.0, 0.0, 0.0]
