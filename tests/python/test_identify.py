@@ -19,11 +19,10 @@ import pytest
 import rgc
 from rgc.identify import DataError, IdentificationOptions, identify, load_dataset, params_dict
 from rgc.identify import synthetic as sy
-from rgc.identify.data import write_manifest, write_trial
+from rgc.identify.data import Trial, write_manifest
 from rgc.identify.fits import fit_transitions, transition_probabilities
 from rgc.identify.reference import SplineReference, has_from_cycles
-from rgc.identify.signals import FilterOptions, Kinematics, kinematics
-from rgc.identify.data import Trial
+from rgc.identify.signals import FilterOptions, kinematics
 
 REPO = Path(__file__).resolve().parents[2]
 

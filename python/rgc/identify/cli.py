@@ -9,7 +9,6 @@ import argparse
 import os
 import sys
 
-import numpy as np
 
 import rgc
 

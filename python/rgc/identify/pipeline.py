@@ -10,7 +10,7 @@ import numpy as np
 
 from . import fits
 from .data import DataError, Dataset, load_dataset
-from .reference import fit_reference, tracking_errors, trim_rest
+from .reference import fit_reference, project_series, tracking_errors, trim_rest
 from .signals import FilterOptions, Kinematics, hold_labels, interp_columns, kinematics
 
 FEATURES = ("error_vector", "log_norms")
@@ -165,8 +165,6 @@ def identify(data: Dataset | str, options: IdentificationOptions | None = None) 
         reference = fit_reference([(name, *trim_rest(k.t, k.x, k.xd)) for name, k in refs_full],
                                   options.samples_per_cycle)
     x_all = _concat([k.x for _, k in refs])
-    from .reference import project_series
-
     _, x_proj, _ = project_series(reference, x_all)
     res = x_all - x_proj
     reference_rms = float(np.sqrt((res ** 2).sum(axis=1).mean()))
