@@ -378,6 +378,13 @@ def test_cli_main_end_to_end(small, tmp_path, capsys):
               "fig26_observation_ed.png", "fig27_observation_2d.png", "fig18_reference.png"):
         assert n in names and (figs / n).stat().st_size > 10000
         assert (figs / n).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    try:  # `rgc-study run --params F` reads it through the study config
+        from rgc.study import config as study_config
+    except ImportError:
+        study_config = None
+    if study_config is not None:
+        cfg = study_config.load(params=str(out))
+        assert cfg["controller"]["gains"]["K_p"] == d["gains"]["K_p"]
     load = _loader()
     if load is None:
         pytest.skip("rgc.config.load_controller_params is not in this build (branch core-ctrl)")
