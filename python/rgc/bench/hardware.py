@@ -33,6 +33,8 @@ def add_arguments(parser) -> None:
                              "zero: the path alone")
     parser.add_argument("--telemetry", action="store_true",
                         help="also record the trial telemetry (TelemetryRecorder + TrialWriter, controller tick)")
+    parser.add_argument("--telemetry-after", action="store_true",
+                        help="with --telemetry: keep it in memory and write it after the loop (telemetry_live = false)")
     parser.add_argument("--rt-priority", type=int, default=0,
                         help="SCHED_FIFO priority of the loop thread (0 = ordinary scheduling; default)")
 
@@ -85,12 +87,12 @@ def run(args) -> dict:
         from rgc.sim.telemetry import TrialWriter
 
         writer = TrialWriter(tempfile.mkdtemp(prefix="rgc-bench-hw-"))
-        on_period = TelemetryRecorder(writer, tick)
+        on_period = TelemetryRecorder(writer, tick, live=not args.telemetry_after)
     try:
         result = run_loop(robot, timed, max_periods=n, on_period=on_period)
     finally:
         if writer is not None:
-            on_period.flush()
+            on_period.finish()
             writer.close()
     if result.error is not None:
         raise result.error
@@ -105,7 +107,7 @@ def run(args) -> dict:
         "tick": tick_name,
         "periods": result.periods,
         "overruns": result.overruns,
-        "telemetry": bool(on_period is not None),
+        "telemetry": ("after" if args.telemetry_after else "live") if on_period is not None else None,
         "body_us": _percentiles_us(result.body_s),
         "work_us": _percentiles_us(result.work_s),
         "period_us": _percentiles_us(spacing),
@@ -128,5 +130,5 @@ def format(result: dict) -> str:
     sched = (f"SCHED_FIFO {result['rt_priority']}" + ("" if result["rt_granted"] else " refused: ordinary"))\
         if result["rt_priority"] else "ordinary scheduling"
     return format_table(f"hardware path ({result['robot']} {result['rate_hz']:g} Hz, tick = {result['tick']}, "
-                        f"{sched}{', telemetry' if result['telemetry'] else ''}, ur_rtde test double in real time)",
+                        f"{sched}{', telemetry ' + result['telemetry'] if result['telemetry'] else ''}, ur_rtde test double in real time)",
                         rows)

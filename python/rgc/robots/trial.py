@@ -77,11 +77,19 @@ _SCALAR = ("t", "A_p", "A_v", "P_hat", "V_hat", "c_p", "c_v", "belief_00", "beli
 
 
 class TelemetryRecorder:
-    """Fills preallocated column buffers once every `decimation` periods; hands full chunks to the
-    writer (which only enqueues: the files are written by its own thread, off the loop)."""
+    """Fills preallocated column buffers once every `decimation` periods.
 
-    def __init__(self, writer, tick: ControllerTick, decimation: int = 1, chunk: int = 250) -> None:
+    live=True: full chunks go to the writer as the trial runs (its thread writes and flushes the
+    files, so a crash loses at most its flush interval, but that thread takes the GIL from the
+    loop while it builds record batches: docs/hardware.md has the cost). live=False: chunks are
+    kept in memory and handed over by ``finish()`` after the loop (lost if the process is killed).
+    """
+
+    def __init__(self, writer, tick: ControllerTick, decimation: int = 1, chunk: int = 250,
+                 live: bool = True) -> None:
         self.writer = writer
+        self.live = live
+        self.pending: list[dict] = []
         self.tick = tick
         self.decimation = max(1, int(decimation))
         self.chunk = chunk
@@ -121,9 +129,19 @@ class TelemetryRecorder:
 
     def flush(self) -> None:
         if self.n:
-            self.writer.append({k: v[: self.n] for k, v in self.cols.items()})
+            if self.live:
+                self.writer.append({k: v[: self.n] for k, v in self.cols.items()})
+            else:
+                self.pending.append({k: v[: self.n].copy() for k, v in self.cols.items()})
             self.rows += self.n
             self.n = 0
+
+    def finish(self) -> None:
+        """Flush the last rows and hand any kept chunks to the writer."""
+        self.flush()
+        for chunk in self.pending:
+            self.writer.append(chunk)
+        self.pending.clear()
 
 
 @dataclass
@@ -194,9 +212,9 @@ def hardware_trial_function(cfg: URConfig, *, dry_run: bool = False, control_fac
             writer.event({"type": "phase", "name": "hardware", "robot": cfg.robot, "host": cfg.host,
                           "controller_version": robot.controller_version, "rate_hz": robot.rate_hz,
                           "dry_run": dry_run, "condition": condition, "P": P, "V": V, "seed": seed})
-            recorder = TelemetryRecorder(writer, tick, decimation)
+            recorder = TelemetryRecorder(writer, tick, decimation, live=cfg.telemetry_live)
             result = run_loop(robot, tick, max_periods=int(time_limit_s * robot.rate_hz), on_period=recorder)
-            recorder.flush()
+            recorder.finish()
             for e in result.events:
                 writer.event(e)
             writer.event({"type": "phase", "name": "loop_timing", "periods": result.periods,

@@ -1,0 +1,84 @@
+"""A whole hardware trial against the ur_rtde test double: the C++ controller inside the loop."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import rgc
+
+from rgc.robots.ur import URConfig
+from rgc.robots.ur_rtde_double import URRTDEDouble
+
+
+if not hasattr(rgc, "GuidanceController"):
+    pytest.skip("needs the guidance controller (rgc.GuidanceController, branch core-ctrl)", allow_module_level=True)
+
+
+def speedl_args(double):
+    return [args[0] for i, m, args in double.calls if m == "speedL"]
+
+
+def control_names(double):
+    return double.names("control")
+
+
+def push_along_the_exercise(t):
+    """A person pushing 8 N along the built-in sweep's first direction (-x), from t = 0.1 s."""
+    return (-8.0, 1.0, 0.0, 0.0, 0.0, 0.0) if t > 0.1 else (0.0,) * 6
+
+
+def run_hw_trial(tmp_path, dry_run=False, live=True, **double_kw):
+    from rgc.robots.trial import hardware_trial_function
+
+    double_kw.setdefault("force", push_along_the_exercise)
+    double = URRTDEDouble(**double_kw)
+    cfg = URConfig(host="192.0.2.10", still_window_s=0.02, telemetry_live=live)
+    fn = hardware_trial_function(cfg, dry_run=dry_run, control_factory=double.control_factory,
+                                 receive_factory=double.receive_factory, dashboard_factory=double.dashboard_factory)
+    out = tmp_path / "trial"
+    result = fn("adaptive", 1, 1, seed=0, out=str(out), config={"controller": {}, "trial": {"time_limit_s": 1.0}})
+    return double, result, out
+
+
+@pytest.mark.parametrize("live", [True, False])
+def test_hardware_trial_writes_the_same_trial_folder(tmp_path, live):
+    from rgc.sim.telemetry import read_trial
+
+    double, result, out = run_hw_trial(tmp_path, live=live)
+    files = read_trial(out)
+    tel = files.telemetry
+    assert len(tel) == result.loop.periods == 500  # 1 s at 500 Hz, no decimation
+    for col in ("t", "x_x", "xd_y", "x_ref_z", "xd_ref_x", "e_x", "ed_x", "F_h_x", "U_p_x", "U_v_x", "xd_cmd_x",
+                "A_p", "A_v", "P_hat", "V_hat", "c_p", "c_v", "belief_00", "belief_11", "s", "repetition",
+                "outward", "progress", "S", "port_energy", "speaking", "safety_status"):
+        assert col in tel.columns, col
+    names = [e.get("name") for e in files.events if e["type"] == "phase"]
+    assert names[:4] == ["hardware", "watchdog", "ft_zeroed", "start"] and "stopped" in names
+    # what went to speedL is what the telemetry says was sent, period by period
+    sent = np.array(speedl_args(double))
+    assert np.allclose(sent[:, :3], tel[["xd_sent_x", "xd_sent_y", "xd_sent_z"]].to_numpy())
+    # unchanged by the safety layer (status Ok), what was sent is the controller's admittance velocity
+    ok = tel["safety_status"].to_numpy() == int(rgc.SafetyStatus.Ok)
+    assert ok.sum() > 100
+    cmd = tel[["xd_cmd_x", "xd_cmd_y", "xd_cmd_z"]].to_numpy()
+    assert np.allclose(sent[ok, :3], cmd[ok], atol=1e-12)
+    # the person pushes along the exercise (-x): the arm goes with them and progresses along gamma
+    assert double.pose[0] < 0.40 - 0.005
+    assert tel["s"].iloc[-1] > tel["s"].iloc[0] + 0.05
+    assert control_names(double)[-3:] == ["speedStop", "stopScript", "disconnect"]
+
+
+def test_hardware_trial_dry_run_sends_zeros(tmp_path):
+    double, result, out = run_hw_trial(tmp_path, dry_run=True)
+    assert (np.array(speedl_args(double)) == 0).all()
+    assert double.pose[:3] == [0.40, -0.10, 0.30]
+    assert np.abs(result.telemetry[["xd_cmd_x", "xd_cmd_y", "xd_cmd_z"]].to_numpy()).max() > 0
+
+
+def test_hardware_trial_records_a_protective_stop(tmp_path):
+    from rgc.sim.telemetry import read_trial
+
+    double, result, out = run_hw_trial(tmp_path, protective_stop_at=100)
+    assert not result.completed
+    faults = [e for e in read_trial(out).events if e["type"] == "fault"]
+    assert len(faults) == 1 and faults[0]["fault"] == "PROTECTIVE_STOP"
