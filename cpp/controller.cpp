@@ -1,0 +1,401 @@
+#include "rgc/controller.hpp"
+
+#include <cmath>
+#include <string>
+
+#include "rgc/error.hpp"
+#include "spline_local_projector.hpp"
+
+namespace rgc {
+namespace {
+
+void check_gain(const Mat3& K, const char* field) {
+  if (!K.allFinite()) throw ConfigError(std::string("gains.") + field + ": not finite");
+  if (!is_symmetric_positive_definite(K)) throw ConfigError(std::string("gains.") + field + ": not positive definite");
+}
+
+void check_scale(const GainScale& s, const char* mode) {
+  if (!(s.physical > 0.0) || !std::isfinite(s.physical)) {
+    throw ConfigError(std::string("gains.scale.") + mode + ".physical: must be finite and > 0 (got " +
+                      std::to_string(s.physical) + ")");
+  }
+  if (!(s.verbal > 0.0) || !std::isfinite(s.verbal)) {
+    throw ConfigError(std::string("gains.scale.") + mode + ".verbal: must be finite and > 0 (got " +
+                      std::to_string(s.verbal) + ")");
+  }
+}
+
+void check_unit(double v, const char* field) {
+  if (!(v >= 0.0 && v <= 1.0)) {
+    throw ConfigError(std::string(field) + ": must be in [0, 1] (got " + std::to_string(v) + ")");
+  }
+}
+
+bool finite3(const Vec3& v) noexcept { return std::isfinite(v[0]) && std::isfinite(v[1]) && std::isfinite(v[2]); }
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------
+// Parameters
+
+const GainScale& GainParams::scale(ControlMode mode) const noexcept {
+  switch (mode) {
+    case ControlMode::Baseline: return baseline;
+    case ControlMode::PhysicalOnly: return physical_only;
+    case ControlMode::VerbalOnly: return verbal_only;
+    case ControlMode::Adaptive:
+    default: return adaptive;
+  }
+}
+
+void GainParams::validate() const {
+  check_gain(K_p, "K_p");
+  check_gain(B_p, "B_p");
+  check_gain(K_v, "K_v");
+  check_gain(B_v, "B_v");
+  check_scale(adaptive, "adaptive");
+  check_scale(baseline, "baseline");
+  check_scale(physical_only, "physical_only");
+  check_scale(verbal_only, "verbal_only");
+}
+
+void RolloutParams::validate() const {
+  if (!(horizon_s > 0.0) || !std::isfinite(horizon_s)) {
+    throw ConfigError("rollout.horizon_s: must be finite and > 0 (got " + std::to_string(horizon_s) + ")");
+  }
+  if (samples < 1) throw ConfigError("rollout.samples: must be >= 1 (got " + std::to_string(samples) + ")");
+  if (samples > 100000) throw ConfigError("rollout.samples: must be <= 100000 (got " + std::to_string(samples) + ")");
+  if (every_k_ticks < 1) {
+    throw ConfigError("rollout.every_k_ticks: must be >= 1 (got " + std::to_string(every_k_ticks) + ")");
+  }
+  if (!(local_window_s > 0.0) || !std::isfinite(local_window_s)) {
+    throw ConfigError("rollout.local_window_s: must be finite and > 0 (got " + std::to_string(local_window_s) + ")");
+  }
+  if (max_newton_iterations < 1) {
+    throw ConfigError("rollout.max_newton_iterations: must be >= 1 (got " + std::to_string(max_newton_iterations) + ")");
+  }
+  if (!(newton_tolerance_s > 0.0) || !std::isfinite(newton_tolerance_s)) {
+    throw ConfigError("rollout.newton_tolerance_s: must be finite and > 0 (got " + std::to_string(newton_tolerance_s) +
+                      ")");
+  }
+}
+
+void BaselineParams::validate() const {
+  if (!(k >= 0.0) || !std::isfinite(k)) {
+    throw ConfigError("baseline.k: must be finite and >= 0 (got " + std::to_string(k) + ")");
+  }
+  check_unit(fixed_A_p, "baseline.fixed_A_p");
+  check_unit(held_P_hat, "baseline.held_P_hat");
+  check_unit(held_V_hat, "baseline.held_V_hat");
+}
+
+ControllerParams ControllerParams::paper_defaults() { return ControllerParams{}; }
+
+ControllerParams ControllerParams::prototype_defaults() {
+  ControllerParams p;
+  p.admittance.M = 4.0 * Mat3::Identity();  // notes: M = 4 kg in the code
+  p.gains.adaptive = {3.0, 2.0};            // K_p = 57, B_p = 33 (x3); K_v = 11.2, B_v = 9.6 (x2)
+  p.gains.baseline = {4.0, 2.0};            // K_p = 76, B_p = 44 (x4); verbal x2
+  p.gains.physical_only = {4.0, 2.0};
+  p.gains.verbal_only = {4.0, 2.0};
+  p.rollout.dynamics = RolloutDynamics::VerbalChannel;
+  p.rollout.allocation_factor = false;
+  p.estimator = EstimatorParams::prototype_defaults();
+  return p;
+}
+
+void ControllerParams::validate() const {
+  admittance.validate();
+  gains.validate();
+  allocation.validate();
+  rollout.validate();
+  baseline.validate();
+  try {
+    estimator.validate();
+  } catch (const ConfigError& e) {
+    const std::string what = e.what();
+    if (what.rfind("estimator.", 0) == 0) throw;
+    throw ConfigError("estimator." + what);
+  }
+  if (passes.repetitions < 1) {
+    throw ConfigError("passes.repetitions: must be >= 1 (got " + std::to_string(passes.repetitions) + ")");
+  }
+  if (!(passes.end_tolerance_s >= 0.0) || !std::isfinite(passes.end_tolerance_s)) {
+    throw ConfigError("passes.end_tolerance_s: must be finite and >= 0 (got " + std::to_string(passes.end_tolerance_s) +
+                      ")");
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Output and passivity
+
+ControllerOutput::ControllerOutput(int rollout_samples)
+    : rollout(Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>::Zero(std::max(0, rollout_samples), 3)) {}
+
+double storage_function(const Vec3& xd, const Mat3& M, const Vec3& e, const Mat3& K_p) noexcept {
+  return 0.5 * xd.dot(M * xd) + 0.5 * e.dot(K_p * e);  // Eq. (44)
+}
+
+// ---------------------------------------------------------------------------------------------
+// GuidanceController
+
+namespace {
+const ControllerParams& validated(const ControllerParams& p) {
+  p.validate();
+  return p;
+}
+}  // namespace
+
+GuidanceController::GuidanceController(const ControllerParams& params, const ReferenceTrajectory& trajectory)
+    : params_(validated(params)),
+      trajectory_(trajectory),
+      estimator_(params_.estimator),
+      admittance_(params_.admittance),
+      passes_(trajectory.duration(), params_.passes) {
+  const GainScale& sc = params_.gains.scale(params_.mode);
+  K_p_ = sc.physical * params_.gains.K_p;
+  B_p_ = sc.physical * params_.gains.B_p;
+  K_v_ = sc.verbal * params_.gains.K_v;
+  B_v_ = sc.verbal * params_.gains.B_v;
+  K_storage_ = params_.mode == ControlMode::VerbalOnly ? Mat3::Zero() : K_p_;
+  rollout_step_ = admittance_.coefficients(params_.rollout.horizon_s / params_.rollout.samples);
+  reset();
+}
+
+ControllerOutput GuidanceController::make_output() const { return ControllerOutput(params_.rollout.samples); }
+
+void GuidanceController::reset() noexcept {
+  estimator_.reset();
+  admittance_.reset(Vec3::Zero());
+  passes_.reset();
+  projection_ = ProjectionState{};
+  U_p_prev_.setZero();
+  U_v_prev_.setZero();
+  port_pending_ = reference_pending_ = 0.0;
+  port_energy_ = reference_energy_ = t_ = 0.0;
+  tick_ = 0;
+  ticks_since_rollout_ = 0;
+  ++generation_;
+  last_rollout_stamp_ = 0;
+  started_ = false;
+}
+
+void GuidanceController::safe_output(std::uint32_t status, ControllerOutput& out) noexcept {
+  // Never throw from the tick: report and command a standstill; the admittance restarts from rest.
+  admittance_.reset(Vec3::Zero());
+  U_p_prev_.setZero();
+  U_v_prev_.setZero();
+  port_pending_ = reference_pending_ = 0.0;
+  out.U_p.setZero();
+  out.U_v.setZero();
+  out.PD_p.setZero();
+  out.PD_v.setZero();
+  out.xd_cmd.setZero();
+  out.dx_cmd.setZero();
+  out.status = status;
+  out.rollout_updated = false;
+  out.rollout_valid = out.rollout_stamp == last_rollout_stamp_ && last_rollout_stamp_ != 0;
+  out.tick = tick_;
+  out.t = t_;
+}
+
+void GuidanceController::rollout_sample(const Vec3& PD_p, const Vec3& PD_v, double A_p, double A_v, Vec3& U_v,
+                                        Vec3& u) const noexcept {
+  const ControlMode mode = params_.mode;
+  // Eq. (38) -> (39): with F_h = U_v in U_v = PD_v - A_v F_h, U_v = PD_v / (1 + A_v). The baseline
+  // and verbal-only laws have no F_h term (U_v = PD_v), so there the substitution changes nothing.
+  if (mode == ControlMode::Adaptive && params_.rollout.allocation_factor) {
+    U_v = PD_v / (1.0 + A_v);
+  } else {
+    U_v = PD_v;
+  }
+  if (params_.rollout.dynamics == RolloutDynamics::VerbalChannel || mode == ControlMode::VerbalOnly) {
+    u = U_v;  // prototype (or U_p = 0): M xdd + B xd = U_v
+    return;
+  }
+  // Closed loop, Eq. (2) with F_h = U_v and U_p = PD_p - A_p F_h (Eq. 12).
+  double a_p = A_p;
+  if (mode == ControlMode::Baseline && params_.baseline.allocation == BaselineAllocation::VariableAdmittance) {
+    a_p = variable_admittance_weight(PD_p, U_v, params_.baseline.k);
+  }
+  u = PD_p - a_p * U_v + U_v;
+}
+
+void GuidanceController::rollout(const Vec3& x, const Vec3& xd, double s0, const PassTracker& passes, double A_p,
+                                 double A_v, Eigen::Ref<Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>> profile,
+                                 Vec3& impulse) const noexcept {
+  const RolloutParams& rp = params_.rollout;
+  const int N = static_cast<int>(profile.rows());
+  const double h = rollout_step_.dt;  // T / N
+  const detail::SplineLocalProjector local(trajectory_);
+  PassTracker tracker = passes;  // a copy: the prediction must not turn the real passes
+  ProjectionState state;
+  state.s_prev = s0;
+  state.initialized = true;
+  int hint = 0;
+  double s = s0;
+  Vec3 xk = x, xdk = xd, x_ref, gamma_d, U_v, u, xd1, dx;
+  impulse.setZero();
+  for (int k = 0; k < N; ++k) {
+    if (rp.projection == RolloutProjection::Local) {
+      s = local.project(xk, s, rp.local_window_s, rp.max_newton_iterations, rp.newton_tolerance_s, hint, x_ref, gamma_d);
+    } else {
+      const Projection pr = trajectory_.project(xk, state);
+      s = pr.s;
+      x_ref = pr.x_ref;
+      gamma_d = pr.xd_ref;
+    }
+    tracker.update(s);
+    const Vec3 xd_ref = tracker.direction() * gamma_d;
+    const Vec3 e = x_ref - xk;      // Eq. (7) at tau_k
+    const Vec3 ed = xd_ref - xdk;   // Eq. (8) at tau_k
+    const Vec3 PD_v = K_v_ * e + B_v_ * ed;  // Eq. (10)
+    Vec3 PD_p = Vec3::Zero();
+    if (rp.dynamics == RolloutDynamics::ClosedLoop) PD_p = K_p_ * e + B_p_ * ed;  // Eq. (9)
+    rollout_sample(PD_p, PD_v, A_p, A_v, U_v, u);
+    profile.row(k) = U_v.transpose();  // Eq. (40)
+    impulse += h * U_v;
+    admittance_.propagate(rollout_step_, xdk, u, xd1, dx);  // Eq. (2), exact ZOH over T / N
+    xk += dx;
+    xdk = xd1;
+  }
+}
+
+void GuidanceController::step(const Measurement& in, ControllerOutput& out) noexcept {
+  // --- Algorithm 1 lines 3-4: measurement (rejected whole if unusable).
+  ++tick_;
+  if (!(in.dt > 0.0) || !std::isfinite(in.dt)) {
+    safe_output(kStatusBadDt, out);
+    return;
+  }
+  if (!finite3(in.x) || !finite3(in.xd) || !finite3(in.F_h)) {
+    safe_output(kStatusNonFiniteInput, out);
+    return;
+  }
+  std::uint32_t status = kStatusOk;
+  if (!started_) {
+    admittance_.reset(in.xd);  // the virtual mass starts where the robot is
+    started_ = true;
+  } else {
+    t_ += in.dt;
+  }
+  // The previous step's energy increments complete the integrals up to this tick's time.
+  port_energy_ += port_pending_;
+  reference_energy_ += reference_pending_;
+
+  // --- Lines 5-8: reference projection, Eqs. (48)-(49).
+  const Projection pr = trajectory_.project(in.x, projection_);
+  if (pr.global) status |= kStatusGlobalProjection;
+  const ExerciseProgress& prog = passes_.update(pr.s);
+  const double dir = passes_.direction();
+  out.s = pr.s;
+  out.x_ref = pr.x_ref;
+  out.xd_ref = dir * pr.xd_ref;
+  out.repetition = prog.repetition;
+  out.outward = prog.outward;
+  out.progress = prog.progress;
+  out.completed = prog.completed;
+  if (prog.completed) status |= kStatusCompleted;
+
+  // --- Lines 9-11: tracking errors, Eqs. (7)-(8).
+  out.e = out.x_ref - in.x;
+  out.ed = out.xd_ref - in.xd;
+  out.PD_p = K_p_ * out.e + B_p_ * out.ed;  // Eq. (9)
+  out.PD_v = K_v_ * out.e + B_v_ * out.ed;  // Eq. (10)
+
+  // --- Lines 12-22: compliance estimate, costs, weights.
+  const ControlMode mode = params_.mode;
+  if (mode == ControlMode::Adaptive) {
+    EstimatorInput ei;
+    ei.e = out.e;
+    ei.ed = out.ed;
+    ei.F_h = in.F_h;
+    ei.U_p_prev = U_p_prev_;
+    ei.U_v_prev = U_v_prev_;
+    ei.speaking = in.speaking;
+    if (estimator_.advance(in.dt, ei)) status |= kStatusEstimatorStepped;  // Eqs. (14)-(21)
+    out.P_hat = estimator_.P_hat();
+    out.V_hat = estimator_.V_hat();
+    out.belief = estimator_.belief();
+    const AllocationWeights w = allocate(out.P_hat, out.V_hat, params_.allocation);  // Eqs. (22)-(35)
+    out.c_p = w.c_p;
+    out.c_v = w.c_v;
+    out.A_p = w.A_p;
+    out.A_v = w.A_v;
+  } else {
+    // No estimator: the held estimates (informational costs from the same law).
+    out.P_hat = params_.baseline.held_P_hat;
+    out.V_hat = params_.baseline.held_V_hat;
+    out.belief = Eigen::Vector4d::Constant(0.25);
+    guidance_costs(out.P_hat, out.V_hat, params_.allocation, out.c_p, out.c_v);
+    if (mode == ControlMode::VerbalOnly) {
+      out.A_p = 0.0;  // transparent: the human's force is admitted in full
+    } else if (params_.baseline.allocation == BaselineAllocation::Fixed) {
+      out.A_p = params_.baseline.fixed_A_p;
+    } else {
+      out.A_p = variable_admittance_weight(out.PD_p, in.F_h, params_.baseline.k);
+    }
+    out.A_v = 1.0 - out.A_p;
+  }
+
+  // --- Lines 23-25: the control laws.
+  switch (mode) {
+    case ControlMode::Adaptive:
+      out.U_p = out.PD_p - out.A_p * in.F_h;  // Eq. (12)
+      out.U_v = out.PD_v - out.A_v * in.F_h;  // Eq. (13)
+      break;
+    case ControlMode::Baseline:
+      out.U_p = out.PD_p - out.A_p * in.F_h;
+      out.U_v = out.PD_v;
+      break;
+    case ControlMode::PhysicalOnly:
+      out.U_p = out.PD_p - out.A_p * in.F_h;
+      out.U_v.setZero();
+      break;
+    case ControlMode::VerbalOnly:
+    default:
+      out.U_p.setZero();
+      out.U_v = out.PD_v;
+      break;
+  }
+
+  // --- Passivity, Eq. (44) and the integrals of Eq. (73), at this tick's state.
+  out.S = storage_function(in.xd, params_.admittance.M, out.e, K_storage_);
+  out.port_energy = port_energy_;
+  out.reference_energy = reference_energy_;
+
+  // --- Line 32 (the inner loop): the admittance, Eq. (2), exact for U_p + F_h held over dt.
+  const Vec3 u = out.U_p + in.F_h;
+  out.xd_cmd = admittance_.step(in.dt, u, out.dx_cmd);
+  // int F_h' xd over the step is exact: F_h is held and int xd = dx_cmd.
+  port_pending_ = in.F_h.dot(out.dx_cmd);
+  reference_pending_ = 0.5 * in.dt * out.xd_ref.dot(B_p_ * out.xd_ref);
+
+  // --- Line 27: the verbal rollout (Sec. 4.9), every k ticks.
+  out.rollout_updated = false;
+  out.rollout_dt = rollout_step_.dt;
+  const bool has_verbal = mode != ControlMode::PhysicalOnly && params_.rollout.enabled;
+  if (has_verbal) {
+    if (ticks_since_rollout_ == 0) {
+      if (out.rollout.rows() == params_.rollout.samples) {
+        rollout(in.x, in.xd, pr.s, passes_, out.A_p, out.A_v, out.rollout, out.rollout_impulse);
+        last_rollout_stamp_ = (generation_ << 40) | tick_;
+        out.rollout_stamp = last_rollout_stamp_;
+        out.rollout_tick = tick_;
+        out.rollout_updated = true;
+      } else {
+        status |= kStatusRolloutBufferSize;
+      }
+    }
+    if (++ticks_since_rollout_ >= static_cast<std::uint64_t>(params_.rollout.every_k_ticks)) ticks_since_rollout_ = 0;
+  }
+  out.rollout_valid = has_verbal && last_rollout_stamp_ != 0 && out.rollout_stamp == last_rollout_stamp_;
+
+  U_p_prev_ = out.U_p;
+  U_v_prev_ = out.U_v;
+  out.status = status;
+  out.tick = tick_;
+  out.t = t_;
+}
+
+}  // namespace rgc

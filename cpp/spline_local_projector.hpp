@@ -1,0 +1,116 @@
+#pragma once
+// Private: warm-started local projection onto the cubic spline gamma of a ReferenceTrajectory,
+// used by the verbal rollout (Sec. 4.9), where 256 predicted states are projected per tick and each
+// moves little from the last. Newton on f(s) = 1/2 |gamma(s) - x|^2 (Eq. 48) with the analytic
+// gamma', gamma'' of the spline's own coefficients, backtracking so f never increases, bounded to
+// [s0 - window, s0 + window] and [0, S]. The NumPy oracle (rgc/reference/controller.py,
+// `local_project`) is the same algorithm line by line.
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+#include "rgc/trajectory.hpp"
+
+namespace rgc::detail {
+
+class SplineLocalProjector {
+ public:
+  explicit SplineLocalProjector(const ReferenceTrajectory& traj)
+      : knots_(&traj.knots()), coeffs_(&traj.coefficients()), S_(traj.duration()) {}
+
+  struct Eval {
+    Vec3 p, v, a;  // gamma, gamma', gamma''
+  };
+
+  // Segment containing s, walking from `hint` (kept for the next call).
+  int segment(double s, int& hint) const noexcept {
+    const std::vector<double>& k = *knots_;
+    const int n_seg = static_cast<int>(k.size()) - 1;
+    int i = std::min(std::max(hint, 0), n_seg - 1);
+    while (i > 0 && s < k[static_cast<size_t>(i)]) --i;
+    while (i < n_seg - 1 && s >= k[static_cast<size_t>(i + 1)]) ++i;
+    hint = i;
+    return i;
+  }
+
+  void evaluate(double s, int& hint, Eval& out) const noexcept {
+    const int i = segment(s, hint);
+    const double u = s - (*knots_)[static_cast<size_t>(i)];
+    const auto c0 = coeffs_->row(4 * i), c1 = coeffs_->row(4 * i + 1), c2 = coeffs_->row(4 * i + 2),
+               c3 = coeffs_->row(4 * i + 3);
+    out.p = (c0 + u * (c1 + u * (c2 + u * c3))).transpose();
+    out.v = (c1 + u * (2.0 * c2 + 3.0 * u * c3)).transpose();
+    out.a = (2.0 * c2 + 6.0 * u * c3).transpose();
+  }
+
+  Vec3 position(double s, int& hint) const noexcept {
+    const int i = segment(s, hint);
+    const double u = s - (*knots_)[static_cast<size_t>(i)];
+    const auto c0 = coeffs_->row(4 * i), c1 = coeffs_->row(4 * i + 1), c2 = coeffs_->row(4 * i + 2),
+               c3 = coeffs_->row(4 * i + 3);
+    return (c0 + u * (c1 + u * (c2 + u * c3))).transpose();
+  }
+
+  // s* near s0 (see the file comment); `hint` is the segment warm start. Writes gamma(s*), gamma'(s*).
+  double project(const Vec3& x, double s0, double window, int max_iterations, double tolerance, int& hint,
+                 Vec3& x_ref, Vec3& xd_ref) const noexcept {
+    const double lo = std::max(0.0, s0 - window);
+    const double hi = std::min(S_, s0 + window);
+    double s = std::min(hi, std::max(lo, s0));
+    Eval ev;
+    evaluate(s, hint, ev);
+    Vec3 r = ev.p - x;
+    double f = 0.5 * r.squaredNorm();
+    for (int it = 0; it < max_iterations; ++it) {
+      const double g = r.dot(ev.v);                    // f'(s)
+      const double vv = ev.v.squaredNorm();
+      const double h = vv + r.dot(ev.a);               // f''(s)
+      double step;
+      if (h > 0.1 * vv && h > 0.0) {
+        step = -g / h;                                 // Newton
+      } else if (vv > 0.0) {
+        step = -g / vv;                                // Gauss-Newton (always a descent direction)
+      } else {
+        step = 0.0;
+      }
+      if (step == 0.0 && h <= 0.0) {
+        // Stationary but not a minimum (e.g. a rest end, gamma' = 0): leave it inward.
+        step = (s <= lo) ? 0.125 * window : (s >= hi ? -0.125 * window : 0.0);
+      }
+      step = std::min(window, std::max(-window, step));
+      double s_new = std::min(hi, std::max(lo, s + step));
+      if (s_new == s) break;
+      // Backtracking: never accept an increase of f -- for steps above kBacktrackAbove only. Below
+      // it the comparison of f is at rounding level (f changes by f'' step^2 / 2) and would stop
+      // Newton early; there Newton is in its quadratic basin and the step is taken as is.
+      Vec3 p_new = position(s_new, hint);
+      double f_new = 0.5 * (p_new - x).squaredNorm();
+      int halvings = 0;
+      while (std::abs(s_new - s) > kBacktrackAbove && f_new > f && halvings < 30) {
+        s_new = s + 0.5 * (s_new - s);
+        p_new = position(s_new, hint);
+        f_new = 0.5 * (p_new - x).squaredNorm();
+        ++halvings;
+      }
+      if (std::abs(s_new - s) > kBacktrackAbove && f_new > f) break;
+      const double moved = std::abs(s_new - s);
+      s = s_new;
+      evaluate(s, hint, ev);
+      r = ev.p - x;
+      f = 0.5 * r.squaredNorm();
+      if (moved < tolerance) break;
+    }
+    x_ref = ev.p;
+    xd_ref = ev.v;
+    return s;
+  }
+
+  static constexpr double kBacktrackAbove = 1e-6;  // [s]
+
+ private:
+  const std::vector<double>* knots_;
+  const Eigen::MatrixX3d* coeffs_;
+  double S_;
+};
+
+}  // namespace rgc::detail

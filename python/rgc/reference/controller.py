@@ -1,0 +1,305 @@
+"""NumPy oracle of one GuidanceController tick (Algorithm 1 lines 3-25 and 27), from the paper.
+
+Written from the equations, not from the C++: the admittance (Eq. 2) is stepped with the matrix
+exponential of the augmented system [x, xd, u] (Van Loan; SciPy's ``expm``) rather than the C++
+modal decomposition; costs, weights and control laws are Eqs. (9)-(13), (24)-(25), (34)-(35); the
+rollout is Eqs. (38)-(40); the storage Eq. (44). The parameters come as the dict of
+:func:`rgc.config.dump_controller_params` (plain numbers and lists), so nothing is shared with the
+compiled objects.
+
+Two inputs come from elsewhere, because they are other components with their own oracles
+(:mod:`rgc.reference.trajectory`, :mod:`rgc.reference.estimator`):
+- the projection s* of the measured x (Eq. 48) — passed to :meth:`ControllerOracle.step`, or
+  computed by a `project(x) -> s` callable given to the constructor; gamma(s*), gamma'(s*) are then
+  evaluated here from the spline coefficients;
+- the compliance estimate (P_hat, V_hat, belief) — passed to `step`, or produced by an `estimate`
+  callable ``estimate(dt, e, ed, F_h, U_p_prev, U_v_prev, speaking) -> (P_hat, V_hat, belief)``.
+The rollout's projections are this module's :func:`local_project`, the same warm-started Newton
+search as the C++ rollout (docs/controller.md).
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Callable, Mapping
+
+import numpy as np
+from scipy.linalg import expm
+
+
+class Spline:
+    """gamma(s) = c0 + c1 u + c2 u^2 + c3 u^3, u = s - s_k on segment k (Eq. 47)."""
+
+    def __init__(self, knots, coefficients):
+        self.knots = np.asarray(knots, dtype=float)
+        self.c = np.asarray(coefficients, dtype=float).reshape(len(self.knots) - 1, 4, 3)
+        self.duration = float(self.knots[-1])
+        self.n_seg = len(self.knots) - 1
+
+    def segment(self, s: float, hint: int) -> int:
+        k = self.knots
+        i = min(max(hint, 0), self.n_seg - 1)
+        while i > 0 and s < k[i]:
+            i -= 1
+        while i < self.n_seg - 1 and s >= k[i + 1]:
+            i += 1
+        return i
+
+    def evaluate(self, s: float, hint: int = 0):
+        """(gamma, gamma', gamma'', segment) at s in [0, S]."""
+        i = self.segment(s, hint)
+        u = s - self.knots[i]
+        c0, c1, c2, c3 = self.c[i]
+        p = c0 + u * (c1 + u * (c2 + u * c3))
+        v = c1 + u * (2.0 * c2 + 3.0 * u * c3)
+        a = 2.0 * c2 + 6.0 * u * c3
+        return p, v, a, i
+
+
+BACKTRACK_ABOVE = 1e-6  # [s]
+
+
+def local_project(spline: Spline, x, s0: float, window: float, max_iterations: int, tolerance: float,
+                  hint: int = 0):
+    """Warm-started local minimizer of |x - gamma(s)| (Eq. 48) near s0: Newton on
+    f = 1/2 |gamma - x|^2 with a Gauss-Newton fallback, backtracking so f never increases, bounded to
+    [s0 - window, s0 + window] and [0, S]. Returns (s, gamma(s), gamma'(s), hint)."""
+    lo = max(0.0, s0 - window)
+    hi = min(spline.duration, s0 + window)
+    s = min(hi, max(lo, s0))
+    p, v, a, hint = spline.evaluate(s, hint)
+    r = p - x
+    f = 0.5 * float(r @ r)
+    for _ in range(max_iterations):
+        g = float(r @ v)
+        vv = float(v @ v)
+        h = vv + float(r @ a)
+        if h > 0.1 * vv and h > 0.0:
+            step = -g / h
+        elif vv > 0.0:
+            step = -g / vv
+        else:
+            step = 0.0
+        if step == 0.0 and h <= 0.0:
+            step = 0.125 * window if s <= lo else (-0.125 * window if s >= hi else 0.0)
+        step = min(window, max(-window, step))
+        s_new = min(hi, max(lo, s + step))
+        if s_new == s:
+            break
+        p_new, _, _, hint = spline.evaluate(s_new, hint)
+        f_new = 0.5 * float((p_new - x) @ (p_new - x))
+        halvings = 0
+        # Backtrack only for steps above BACKTRACK_ABOVE: below it f is compared at rounding level.
+        while abs(s_new - s) > BACKTRACK_ABOVE and f_new > f and halvings < 30:
+            s_new = s + 0.5 * (s_new - s)
+            p_new, _, _, hint = spline.evaluate(s_new, hint)
+            f_new = 0.5 * float((p_new - x) @ (p_new - x))
+            halvings += 1
+        if abs(s_new - s) > BACKTRACK_ABOVE and f_new > f:
+            break
+        moved = abs(s_new - s)
+        s = s_new
+        p, v, a, hint = spline.evaluate(s, hint)
+        r = p - x
+        f = 0.5 * float(r @ r)
+        if moved < tolerance:
+            break
+    return s, p, v, hint
+
+
+class PassDirection:
+    """The pass logic (out along gamma, back along it reversed): the direction of xd_ref."""
+
+    def __init__(self, duration: float, repetitions: int, end_tolerance_s: float):
+        self.duration, self.repetitions, self.tol = duration, repetitions, end_tolerance_s
+        self.outward, self.repetition, self.completed = True, 0, False
+
+    def copy(self) -> "PassDirection":
+        c = PassDirection(self.duration, self.repetitions, self.tol)
+        c.outward, c.repetition, c.completed = self.outward, self.repetition, self.completed
+        return c
+
+    def update(self, s: float) -> float:
+        if not self.completed:
+            s = min(max(s, 0.0), self.duration)
+            if self.outward and s >= self.duration - self.tol:
+                self.outward = False
+            elif not self.outward and s <= self.tol:
+                self.repetition += 1
+                self.outward = True
+                self.completed = self.repetition >= self.repetitions
+        return 1.0 if self.outward else -1.0
+
+
+def zoh_step_matrix(M, B, dt: float) -> np.ndarray:
+    """exp(A dt) of d/dt [x; xd; u] = [[0, I, 0], [0, -M^-1 B, M^-1], [0, 0, 0]] [x; xd; u]:
+    the exact step of Eq. (2) for u held over dt (9x9)."""
+    Mi = np.linalg.inv(M)
+    A = np.zeros((9, 9))
+    A[0:3, 3:6] = np.eye(3)
+    A[3:6, 3:6] = -Mi @ B
+    A[3:6, 6:9] = Mi
+    return expm(A * dt)
+
+
+def _cost_law(alloc: Mapping[str, Any], P: float, V: float) -> tuple[float, float]:
+    P = 0.5 if math.isnan(P) else min(1.0, max(0.0, P))
+    V = 0.5 if math.isnan(V) else min(1.0, max(0.0, V))
+    if alloc["cost_law"] == "paper":
+        c_p, c_v = 0.5 * (P + V), 1.0 - V  # Eqs. (24)-(25)
+    else:
+        kp, kv = np.asarray(alloc["c_p_coefficients"]), np.asarray(alloc["c_v_coefficients"])
+        c_p, c_v = kp[0] + kp[1] * P + kp[2] * V, kv[0] + kv[1] * P + kv[2] * V
+    return max(0.0, c_p), max(0.0, c_v)
+
+
+def _weights(c_p: float, c_v: float, degenerate: float) -> tuple[float, float]:
+    if not (c_p + c_v > degenerate):
+        return 0.5, 0.5
+    A_p = c_v / (c_p + c_v)  # Eq. (34)
+    return A_p, 1.0 - A_p    # Eq. (35)
+
+
+def _var_adm(PD_p, F_h, k: float) -> float:
+    return 1.0 - math.exp(-k * float(np.linalg.norm(PD_p - F_h)))
+
+
+class ControllerOracle:
+    """One tick at a time, like rgc.GuidanceController, in NumPy."""
+
+    def __init__(self, params: Mapping[str, Any], knots, coefficients,
+                 project: Callable[[np.ndarray], float] | None = None,
+                 estimate: Callable[..., tuple] | None = None):
+        self.p = params
+        self.mode = params["mode"]
+        self.spline = Spline(knots, coefficients)
+        g = params["gains"]
+        sc = g["scale"][self.mode]
+        self.K_p = sc["physical"] * np.asarray(g["K_p"])
+        self.B_p = sc["physical"] * np.asarray(g["B_p"])
+        self.K_v = sc["verbal"] * np.asarray(g["K_v"])
+        self.B_v = sc["verbal"] * np.asarray(g["B_v"])
+        self.M = np.asarray(params["admittance"]["M"])
+        self.B = np.asarray(params["admittance"]["B"])
+        r = params["rollout"]
+        self.rollout_dt = r["horizon_s"] / r["samples"]
+        self.rollout_phi = zoh_step_matrix(self.M, self.B, self.rollout_dt)
+        self._project, self._estimate = project, estimate
+        self._phi_cache: dict[float, np.ndarray] = {}
+        self.reset()
+
+    def reset(self) -> None:
+        ps = self.p["passes"]
+        self.passes = PassDirection(self.spline.duration, ps["repetitions"], ps["end_tolerance_s"])
+        self.xd_adm = None
+        self.U_p_prev = np.zeros(3)
+        self.U_v_prev = np.zeros(3)
+        self.port = self.ref = self.port_pending = self.ref_pending = 0.0
+        self.tick = 0
+        self.since_rollout = 0
+
+    def _phi(self, dt: float) -> np.ndarray:
+        if dt not in self._phi_cache:
+            if len(self._phi_cache) > 64:
+                self._phi_cache.clear()
+            self._phi_cache[dt] = zoh_step_matrix(self.M, self.B, dt)
+        return self._phi_cache[dt]
+
+    @staticmethod
+    def _zoh(Phi, xd, u):
+        z = Phi @ np.concatenate([np.zeros(3), xd, u])
+        return z[3:6], z[0:3]  # velocity, displacement
+
+    def rollout(self, x, xd, s0: float, passes: PassDirection, A_p: float, A_v: float):
+        """Eqs. (38)-(40): (profile (N, 3), impulse (3,))."""
+        r = self.p["rollout"]
+        N = r["samples"]
+        prof = np.empty((N, 3))
+        s, hint = s0, 0
+        xk, xdk = np.array(x, dtype=float), np.array(xd, dtype=float)
+        closed = r["dynamics"] == "closed_loop" and self.mode != "verbal_only"
+        for k in range(N):
+            s, x_ref, gd, hint = local_project(self.spline, xk, s, r["local_window_s"], r["max_newton_iterations"],
+                                               r["newton_tolerance_s"], hint)
+            xd_ref = passes.update(s) * gd
+            e, ed = x_ref - xk, xd_ref - xdk
+            PD_v = self.K_v @ e + self.B_v @ ed
+            if self.mode == "adaptive" and r["allocation_factor"]:
+                U_v = PD_v / (1.0 + A_v)  # Eq. (39)
+            else:
+                U_v = PD_v
+            prof[k] = U_v
+            if closed:
+                PD_p = self.K_p @ e + self.B_p @ ed
+                a_p = A_p
+                if self.mode == "baseline" and self.p["baseline"]["allocation"] == "variable_admittance":
+                    a_p = _var_adm(PD_p, U_v, self.p["baseline"]["k"])
+                u = PD_p - a_p * U_v + U_v  # Eq. (2) with F_h = U_v, U_p by Eq. (12)
+            else:
+                u = U_v
+            xdk, dx = self._zoh(self.rollout_phi, xdk, u)
+            xk = xk + dx
+        return prof, prof.sum(axis=0) * self.rollout_dt
+
+    def step(self, dt: float, x, xd, F_h, speaking: bool = False, s: float | None = None,
+             estimate: tuple | None = None) -> dict:
+        """One tick; `s` is s* of x (Eq. 48) and `estimate` (P_hat, V_hat, belief), unless the
+        constructor's callables provide them."""
+        x, xd, F_h = (np.asarray(v, dtype=float) for v in (x, xd, F_h))
+        self.tick += 1
+        if self.xd_adm is None:
+            self.xd_adm = xd.copy()
+        self.port += self.port_pending
+        self.ref += self.ref_pending
+        if s is None:
+            s = float(self._project(x))
+        p_s, gd, _, _ = self.spline.evaluate(min(max(s, 0.0), self.spline.duration))
+        direction = self.passes.update(s)
+        x_ref, xd_ref = p_s, direction * gd            # Eq. (49)
+        e, ed = x_ref - x, xd_ref - xd                 # Eqs. (7)-(8)
+        PD_p = self.K_p @ e + self.B_p @ ed            # Eq. (9)
+        PD_v = self.K_v @ e + self.B_v @ ed            # Eq. (10)
+        b = self.p["baseline"]
+        if self.mode == "adaptive":
+            if estimate is None:
+                estimate = self._estimate(dt, e, ed, F_h, self.U_p_prev, self.U_v_prev, speaking)
+            P_hat, V_hat, belief = estimate
+            c_p, c_v = _cost_law(self.p["allocation"], P_hat, V_hat)
+            A_p, A_v = _weights(c_p, c_v, self.p["allocation"]["degenerate_sum"])
+        else:
+            P_hat, V_hat, belief = b["held_P_hat"], b["held_V_hat"], np.full(4, 0.25)
+            c_p, c_v = _cost_law(self.p["allocation"], P_hat, V_hat)
+            if self.mode == "verbal_only":
+                A_p = 0.0
+            elif b["allocation"] == "fixed":
+                A_p = b["fixed_A_p"]
+            else:
+                A_p = _var_adm(PD_p, F_h, b["k"])
+            A_v = 1.0 - A_p
+        if self.mode == "adaptive":
+            U_p, U_v = PD_p - A_p * F_h, PD_v - A_v * F_h   # Eqs. (12)-(13)
+        elif self.mode == "baseline":
+            U_p, U_v = PD_p - A_p * F_h, PD_v
+        elif self.mode == "physical_only":
+            U_p, U_v = PD_p - A_p * F_h, np.zeros(3)
+        else:
+            U_p, U_v = np.zeros(3), PD_v
+        K_s = np.zeros((3, 3)) if self.mode == "verbal_only" else self.K_p
+        S = 0.5 * xd @ self.M @ xd + 0.5 * e @ K_s @ e   # Eq. (44)
+        out = dict(U_p=U_p, U_v=U_v, PD_p=PD_p, PD_v=PD_v, A_p=A_p, A_v=A_v, c_p=c_p, c_v=c_v, P_hat=P_hat,
+                   V_hat=V_hat, belief=np.asarray(belief), s=s, x_ref=x_ref, xd_ref=xd_ref, e=e, ed=ed, S=S,
+                   port_energy=self.port, reference_energy=self.ref)
+        self.xd_adm, dx = self._zoh(self._phi(dt), self.xd_adm, U_p + F_h)  # Eq. (2)
+        out["xd_cmd"], out["dx_cmd"] = self.xd_adm.copy(), dx
+        self.port_pending = float(F_h @ dx)
+        self.ref_pending = 0.5 * dt * float(xd_ref @ self.B_p @ xd_ref)
+        r = self.p["rollout"]
+        out["rollout_updated"] = False
+        if self.mode != "physical_only" and r["enabled"]:
+            if self.since_rollout == 0:
+                prof, imp = self.rollout(x, xd, s, self.passes.copy(), A_p, A_v)
+                out.update(rollout=prof, rollout_impulse=imp, rollout_updated=True)
+            self.since_rollout += 1
+            if self.since_rollout >= r["every_k_ticks"]:
+                self.since_rollout = 0
+        self.U_p_prev, self.U_v_prev = U_p, U_v
+        return out

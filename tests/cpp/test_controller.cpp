@@ -1,0 +1,395 @@
+// GuidanceController (Algorithm 1) against the equations it implements: control laws and weights
+// from the output's own e, ed and the allocation; the baseline modes; the passivity inequality of
+// Eq. (73) over many random human force sequences; the rollout's first sample, impulse and rate;
+// bad input; no heap allocation in step. The NumPy side-by-side oracle is tests/python/test_controller.py.
+#include <cmath>
+#include <random>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "rgc/controller.hpp"
+#include "rgc/error.hpp"
+#include "support/alloc_counter.hpp"
+
+namespace {
+
+using rgc::ControllerOutput;
+using rgc::ControllerParams;
+using rgc::ControlMode;
+using rgc::GuidanceController;
+using rgc::Measurement;
+using rgc::Vec3;
+
+rgc::ReferenceTrajectory real_path() {
+  return rgc::ReferenceTrajectory::from_csv(std::string(RGC_SHARED_DIR) + "/data/reference_path.csv");
+}
+
+// A measurement near gamma(s) with noise.
+Measurement near_path(const rgc::ReferenceTrajectory& traj, double s, std::mt19937_64& rng, double dt = 0.002) {
+  std::normal_distribution<double> n(0, 1);
+  Vec3 p, v;
+  traj.evaluate(s, p, v);
+  Measurement m;
+  m.dt = dt;
+  m.x = p + 0.01 * Vec3(n(rng), n(rng), n(rng));
+  m.xd = v + 0.02 * Vec3(n(rng), n(rng), n(rng));
+  m.F_h = 5.0 * Vec3(n(rng), n(rng), n(rng));
+  return m;
+}
+
+void expect_near3(const Vec3& a, const Vec3& b, double tol, const char* what) {
+  EXPECT_LT((a - b).norm(), tol) << what << ": " << a.transpose() << " vs " << b.transpose();
+}
+
+TEST(Controller, AdaptiveLawsFollowEqs9To13And34To35) {
+  const auto traj = real_path();
+  ControllerParams p;
+  GuidanceController c(p, traj);
+  ControllerOutput out = c.make_output();
+  std::mt19937_64 rng(11);
+  for (int k = 0; k < 2000; ++k) {
+    const Measurement m = near_path(traj, 0.0025 * k, rng);
+    c.step(m, out);
+    ASSERT_EQ(out.status & (rgc::kStatusNonFiniteInput | rgc::kStatusBadDt), 0u);
+    expect_near3(out.e, out.x_ref - m.x, 1e-15, "e");      // Eq. (7)
+    expect_near3(out.ed, out.xd_ref - m.xd, 1e-15, "ed");  // Eq. (8)
+    const Vec3 PD_p = p.gains.K_p * out.e + p.gains.B_p * out.ed;
+    const Vec3 PD_v = p.gains.K_v * out.e + p.gains.B_v * out.ed;
+    const auto w = rgc::allocate(out.P_hat, out.V_hat, p.allocation);
+    EXPECT_DOUBLE_EQ(out.A_p, w.A_p);
+    EXPECT_DOUBLE_EQ(out.c_v, 1.0 - out.V_hat);                 // Eq. (25)
+    EXPECT_DOUBLE_EQ(out.c_p, 0.5 * (out.P_hat + out.V_hat));   // Eq. (24)
+    expect_near3(out.U_p, PD_p - out.A_p * m.F_h, 1e-12, "U_p");  // Eq. (12)
+    expect_near3(out.U_v, PD_v - out.A_v * m.F_h, 1e-12, "U_v");  // Eq. (13)
+    // Sec. 4.6: the superposition equals both PD terms with F_h admitted at unit gain.
+    expect_near3(out.U_p + out.U_v, PD_p + PD_v - m.F_h, 1e-12, "U_p + U_v");
+    EXPECT_NEAR(out.P_hat, out.belief[2] + out.belief[3], 1e-12);  // Eq. (20)
+    EXPECT_NEAR(out.V_hat, out.belief[1] + out.belief[3], 1e-12);  // Eq. (21)
+    // Eq. (43): the projection makes e orthogonal to the reference velocity (interior points).
+    if (out.s > 0.05 && out.s < traj.duration() - 0.05 && out.xd_ref.norm() > 1e-3) {
+      EXPECT_LT(std::abs(out.e.dot(out.xd_ref)) / out.xd_ref.norm(), 1e-8);
+    }
+    EXPECT_TRUE(out.rollout_updated);
+    // Eq. (39) at tau = t: the first sample is this tick's PD_v / (1 + A_v).
+    expect_near3(out.rollout.row(0).transpose(), PD_v / (1.0 + out.A_v), 1e-12, "rollout[0]");
+    expect_near3(out.rollout_impulse, out.rollout_dt * out.rollout.colwise().sum().transpose(), 1e-12, "impulse");
+  }
+}
+
+TEST(Controller, BaselineModes) {
+  const auto traj = real_path();
+  std::mt19937_64 rng(12);
+  for (ControlMode mode : {ControlMode::Baseline, ControlMode::PhysicalOnly, ControlMode::VerbalOnly}) {
+    for (auto alloc : {rgc::BaselineAllocation::VariableAdmittance, rgc::BaselineAllocation::Fixed}) {
+      ControllerParams p;
+      p.mode = mode;
+      p.baseline.allocation = alloc;
+      GuidanceController c(p, traj);
+      ControllerOutput out = c.make_output();
+      for (int k = 0; k < 300; ++k) {
+        const Measurement m = near_path(traj, 0.01 * k, rng);
+        c.step(m, out);
+        const Vec3 PD_p = p.gains.K_p * out.e + p.gains.B_p * out.ed;
+        const Vec3 PD_v = p.gains.K_v * out.e + p.gains.B_v * out.ed;
+        EXPECT_EQ(out.P_hat, 0.5);
+        EXPECT_EQ(out.V_hat, 0.5);
+        EXPECT_EQ(out.status & rgc::kStatusEstimatorStepped, 0u);
+        double A_p = alloc == rgc::BaselineAllocation::Fixed ? 0.5 : 1.0 - std::exp(-0.02 * (PD_p - m.F_h).norm());
+        if (mode == ControlMode::VerbalOnly) A_p = 0.0;
+        EXPECT_NEAR(out.A_p, A_p, 1e-14);
+        EXPECT_NEAR(out.A_p + out.A_v, 1.0, 1e-15);
+        switch (mode) {
+          case ControlMode::Baseline:
+            expect_near3(out.U_p, PD_p - A_p * m.F_h, 1e-12, "U_p");
+            expect_near3(out.U_v, PD_v, 1e-12, "U_v");
+            EXPECT_TRUE(out.rollout_updated);
+            expect_near3(out.rollout.row(0).transpose(), PD_v, 1e-12, "rollout[0] (no 1/(1+A_v): U_v = PD_v)");
+            break;
+          case ControlMode::PhysicalOnly:
+            expect_near3(out.U_p, PD_p - A_p * m.F_h, 1e-12, "U_p");
+            EXPECT_EQ(out.U_v, Vec3::Zero());
+            EXPECT_FALSE(out.rollout_updated);
+            EXPECT_FALSE(out.rollout_valid);
+            break;
+          default:
+            EXPECT_EQ(out.U_p, Vec3::Zero());
+            expect_near3(out.U_v, PD_v, 1e-12, "U_v");
+            EXPECT_TRUE(out.rollout_valid);
+        }
+      }
+    }
+  }
+}
+
+TEST(Controller, VerbalOnlyIsATransparentAdmittance) {
+  const auto traj = real_path();
+  ControllerParams p;
+  p.mode = ControlMode::VerbalOnly;
+  GuidanceController c(p, traj);
+  rgc::Admittance a(p.admittance);
+  ControllerOutput out = c.make_output();
+  std::mt19937_64 rng(13);
+  Measurement m = near_path(traj, 0.5, rng);
+  a.reset(m.xd);
+  for (int k = 0; k < 100; ++k) {
+    m.F_h = Vec3(3.0 * std::sin(0.1 * k), -2.0, 1.0);
+    c.step(m, out);
+    Vec3 dx;
+    a.step(m.dt, m.F_h, dx);  // M xdd + B xd = F_h alone
+    expect_near3(out.xd_cmd, a.velocity(), 1e-14, "xd_cmd");
+    m.x += dx;
+    m.xd = out.xd_cmd;
+  }
+}
+
+// Passivity (Sec. 4.10, App. B), closed loop with a perfectly tracking robot (x += xd dt), over
+// many random human force sequences and every mode.
+//
+// App. B's step from Eq. (71) to (72) uses xd'(1 - A_p) F_h <= xd' F_h, which holds only while the
+// human's power F_h' xd is >= 0. So rgc checks (a) the bound of Eq. (71) integrated,
+//   S(t) - S(0) <= int (1 - A_p) F_h' xd + 1/2 int xd_ref' B_p xd_ref,
+// for every sequence, and (b) the paper's Eq. (73),
+//   S(t) - S(0) <= int F_h' xd + 1/2 int xd_ref' B_p xd_ref,
+// for every sequence in which the human never absorbs energy; and (c) shows that (73) can fail
+// when the human brakes the motion while A_p > 0 (docs/controller.md, "Passivity").
+struct PassivityRun {
+  double worst_a = -1e300, worst_b = -1e300;  // max over steps of lhs - rhs - tol
+  bool human_absorbed = false;
+};
+
+PassivityRun run_passivity(const rgc::ReferenceTrajectory& traj, ControlMode mode, std::mt19937_64& rng,
+                           bool braking) {
+  std::uniform_real_distribution<double> u(-1, 1), ud(0.5, 1.5);
+  ControllerParams p;
+  p.mode = mode;
+  p.rollout.enabled = false;
+  GuidanceController c(p, traj);
+  ControllerOutput out = c.make_output();
+  Measurement m;
+  Vec3 gp, gv;
+  traj.evaluate(traj.duration() * 0.5 * (1 + u(rng)), gp, gv);
+  m.x = gp + 0.03 * Vec3(u(rng), u(rng), u(rng));
+  m.xd = 0.1 * Vec3(u(rng), u(rng), u(rng));
+  const double amplitude = 30.0 * std::abs(u(rng));
+  Vec3 F = Vec3::Zero();
+  double S0 = 0.0, weighted_port = 0.0;
+  PassivityRun r;
+  for (int k = 0; k < 3000; ++k) {
+    m.dt = 0.001 * ud(rng);  // varying control period
+    if (k % 50 == 0) F = amplitude * Vec3(u(rng), u(rng), u(rng));  // piecewise constant pushes
+    // The human either brakes (force against the motion) or only ever pushes along it.
+    m.F_h = braking ? Vec3(F - 20.0 * std::abs(u(rng)) * m.xd) : Vec3(std::abs(u(rng)) * 40.0 * m.xd);
+    c.step(m, out);
+    EXPECT_EQ(out.status & (rgc::kStatusNonFiniteInput | rgc::kStatusBadDt), 0u);
+    if (k == 0) S0 = out.S;
+    const double lhs = out.S - S0;
+    const double tol = 1e-7 + 1e-3 * (std::abs(out.port_energy) + out.reference_energy + out.S + S0);
+    r.worst_a = std::max(r.worst_a, lhs - (weighted_port + out.reference_energy) - tol);
+    r.worst_b = std::max(r.worst_b, lhs - (out.port_energy + out.reference_energy) - tol);
+    if (m.F_h.dot(out.dx_cmd) < 0.0) r.human_absorbed = true;
+    weighted_port += (1.0 - out.A_p) * m.F_h.dot(out.dx_cmd);  // exact for the ZOH step
+    m.x += out.xd_cmd * m.dt;  // perfectly tracking robot
+    m.xd = out.xd_cmd;
+  }
+  return r;
+}
+
+TEST(Controller, PassivityBoundsHoldAtEveryStep) {
+  const auto traj = real_path();
+  std::mt19937_64 rng(14);
+  int sequences = 0, paper_checked = 0;
+  for (ControlMode mode : {ControlMode::Adaptive, ControlMode::Baseline, ControlMode::PhysicalOnly,
+                           ControlMode::VerbalOnly}) {
+    for (int seq = 0; seq < 30; ++seq, ++sequences) {
+      const bool braking = seq % 2 == 0;
+      const PassivityRun r = run_passivity(traj, mode, rng, braking);
+      EXPECT_LE(r.worst_a, 0.0) << "Eq. (71) integrated, mode " << static_cast<int>(mode) << " seq " << seq;
+      if (!r.human_absorbed) {
+        ++paper_checked;
+        EXPECT_LE(r.worst_b, 0.0) << "Eq. (73), mode " << static_cast<int>(mode) << " seq " << seq;
+      }
+    }
+  }
+  EXPECT_EQ(sequences, 120);
+  EXPECT_GE(paper_checked, 60);  // every non-braking sequence
+}
+
+TEST(Controller, PaperPassivityBoundCanFailForABrakingHuman) {
+  // (c): with the human absorbing energy and A_p > 0, Eq. (73) is violated by far more than any
+  // integration tolerance, while Eq. (71) integrated still holds (the test above).
+  const auto traj = real_path();
+  std::mt19937_64 rng(15);
+  double worst = -1e300;
+  for (int seq = 0; seq < 20; ++seq) worst = std::max(worst, run_passivity(traj, ControlMode::Baseline, rng, true).worst_b);
+  EXPECT_GT(worst, 1e-3);
+}
+
+TEST(Controller, RolloutRateAndValidity) {
+  const auto traj = real_path();
+  ControllerParams p;
+  p.rollout.every_k_ticks = 5;
+  GuidanceController c(p, traj);
+  ControllerOutput out = c.make_output();
+  std::mt19937_64 rng(15);
+  for (int k = 0; k < 50; ++k) {
+    c.step(near_path(traj, 1.0 + 0.002 * k, rng), out);
+    EXPECT_EQ(out.rollout_updated, k % 5 == 0) << k;
+    EXPECT_TRUE(out.rollout_valid);
+    EXPECT_EQ(out.rollout_tick, static_cast<std::uint64_t>(k - k % 5 + 1));
+  }
+  c.step(near_path(traj, 1.1, rng), out);  // tick 51: a rollout tick
+  EXPECT_TRUE(out.rollout_updated);
+  ControllerOutput other = c.make_output();  // a fresh output holds no rollout until one is computed
+  c.step(near_path(traj, 1.2, rng), other);
+  EXPECT_FALSE(other.rollout_updated);
+  EXPECT_FALSE(other.rollout_valid);
+  ControllerOutput wrong(3);  // wrong buffer size: skipped and flagged, never resized
+  std::uint32_t flags = 0;
+  for (int k = 0; k < 5; ++k) {
+    c.step(near_path(traj, 1.2, rng), wrong);
+    flags |= wrong.status;
+  }
+  EXPECT_NE(flags & rgc::kStatusRolloutBufferSize, 0u);
+  EXPECT_EQ(wrong.rollout.rows(), 3);
+}
+
+TEST(Controller, RolloutLocalAndFullProjectionAgree) {
+  const auto traj = real_path();
+  ControllerParams pl, pf;
+  pf.rollout.projection = rgc::RolloutProjection::Full;
+  GuidanceController cl(pl, traj), cf(pf, traj);
+  std::mt19937_64 rng(16);
+  ControllerOutput ol = cl.make_output(), of = cf.make_output();
+  for (int k = 0; k < 40; ++k) {
+    const Measurement m = near_path(traj, 0.1 * k, rng);
+    cl.step(m, ol);
+    cf.step(m, of);
+    EXPECT_LT((ol.rollout - of.rollout).cwiseAbs().maxCoeff(), 1e-6) << k;
+  }
+}
+
+TEST(Controller, BadMeasurementGivesASafeCommand) {
+  const auto traj = real_path();
+  GuidanceController c(ControllerParams{}, traj);
+  ControllerOutput out = c.make_output();
+  std::mt19937_64 rng(17);
+  c.step(near_path(traj, 1.0, rng), out);
+  Measurement m = near_path(traj, 1.0, rng);
+  m.F_h[1] = NAN;
+  c.step(m, out);
+  EXPECT_NE(out.status & rgc::kStatusNonFiniteInput, 0u);
+  EXPECT_EQ(out.xd_cmd, Vec3::Zero());
+  EXPECT_EQ(out.U_p, Vec3::Zero());
+  m = near_path(traj, 1.0, rng);
+  m.dt = 0.0;
+  c.step(m, out);
+  EXPECT_NE(out.status & rgc::kStatusBadDt, 0u);
+  m.dt = 0.002;
+  c.step(m, out);
+  EXPECT_EQ(out.status & (rgc::kStatusBadDt | rgc::kStatusNonFiniteInput), 0u);
+  EXPECT_TRUE(out.U_p.allFinite());
+}
+
+TEST(Controller, ResetReproducesTheTrial) {
+  const auto traj = real_path();
+  GuidanceController c(ControllerParams{}, traj);
+  ControllerOutput a = c.make_output(), b = c.make_output();
+  std::vector<Measurement> ms;
+  std::mt19937_64 rng(18);
+  for (int k = 0; k < 200; ++k) ms.push_back(near_path(traj, 0.01 * k, rng));
+  for (const auto& m : ms) c.step(m, a);
+  c.reset();
+  for (const auto& m : ms) c.step(m, b);
+  EXPECT_EQ(a.U_p, b.U_p);
+  EXPECT_EQ(a.xd_cmd, b.xd_cmd);
+  EXPECT_EQ(a.port_energy, b.port_energy);
+  EXPECT_EQ(a.rollout, b.rollout);
+  EXPECT_EQ(b.tick, 200u);
+}
+
+TEST(Controller, StepAllocatesNothing) {
+  const auto traj = real_path();
+  for (ControlMode mode : {ControlMode::Adaptive, ControlMode::Baseline, ControlMode::PhysicalOnly,
+                           ControlMode::VerbalOnly}) {
+    for (auto proj : {rgc::RolloutProjection::Local, rgc::RolloutProjection::Full}) {
+      ControllerParams p;
+      p.mode = mode;
+      p.rollout.projection = proj;
+      GuidanceController c(p, traj);
+      ControllerOutput out = c.make_output();
+      std::vector<Measurement> ms;
+      std::mt19937_64 rng(19);
+      for (int k = 0; k < 300; ++k) ms.push_back(near_path(traj, 0.02 * k, rng, 0.001 + 1e-5 * k));
+      ms[100].x[0] = NAN;  // the safe path too
+      rgc::test::AllocationCounter count;
+      for (const auto& m : ms) c.step(m, out);
+      c.reset();
+      EXPECT_EQ(count.allocations(), 0u) << static_cast<int>(mode);
+      EXPECT_TRUE(out.U_v.allFinite());
+    }
+  }
+}
+
+TEST(Controller, ParamsValidateNamesTheField) {
+  auto expect_error = [](const ControllerParams& p, const std::string& text) {
+    try {
+      p.validate();
+      ADD_FAILURE() << "no error, expected " << text;
+    } catch (const rgc::ConfigError& e) {
+      EXPECT_NE(std::string(e.what()).find(text), std::string::npos) << e.what();
+    }
+  };
+  ControllerParams p;
+  p.validate();
+  p.gains.K_p(1, 1) = -1;
+  expect_error(p, "gains.K_p: not positive definite");
+  p = ControllerParams{};
+  p.gains.B_v(0, 2) = 1.0;
+  expect_error(p, "gains.B_v");
+  p = ControllerParams{};
+  p.admittance.B = rgc::Mat3::Zero();
+  expect_error(p, "admittance.B: not positive definite");
+  p = ControllerParams{};
+  p.rollout.samples = 0;
+  expect_error(p, "rollout.samples");
+  p = ControllerParams{};
+  p.rollout.every_k_ticks = 0;
+  expect_error(p, "rollout.every_k_ticks");
+  p = ControllerParams{};
+  p.rollout.horizon_s = -1;
+  expect_error(p, "rollout.horizon_s");
+  p = ControllerParams{};
+  p.baseline.k = -0.1;
+  expect_error(p, "baseline.k");
+  p = ControllerParams{};
+  p.baseline.fixed_A_p = 1.5;
+  expect_error(p, "baseline.fixed_A_p");
+  p = ControllerParams{};
+  p.gains.baseline.physical = 0;
+  expect_error(p, "gains.scale.baseline.physical");
+  p = ControllerParams{};
+  p.estimator.rate_hz = -5;
+  expect_error(p, "estimator.");
+  p = ControllerParams{};
+  p.passes.repetitions = 0;
+  expect_error(p, "passes.repetitions");
+  EXPECT_THROW(GuidanceController(p, real_path()), rgc::ConfigError);
+}
+
+TEST(Controller, PrototypeGainScaling) {
+  const auto traj = real_path();
+  ControllerParams p = ControllerParams::prototype_defaults();
+  GuidanceController adaptive(p, traj);
+  EXPECT_NEAR(adaptive.K_p()(0, 0), 3 * 18.8, 1e-12);
+  EXPECT_NEAR(adaptive.K_v()(0, 0), 2 * 5.64, 1e-12);
+  p.mode = ControlMode::Baseline;
+  GuidanceController baseline(p, traj);
+  EXPECT_NEAR(baseline.K_p()(0, 0), 4 * 18.8, 1e-12);
+  EXPECT_NEAR(baseline.B_p()(0, 0), 4 * 11.4, 1e-12);
+  EXPECT_EQ(p.admittance.M(0, 0), 4.0);
+  GuidanceController equal(ControllerParams{}, traj);  // default: equal across modes
+  EXPECT_EQ(equal.K_p()(0, 0), 18.8);
+}
+
+}  // namespace

@@ -1,0 +1,218 @@
+"""rgc.GuidanceController side by side with the NumPy oracle (rgc.reference.controller), the Python
+API of the tick, and the allocation/admittance bindings."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import rgc
+from rgc.config import dump_controller_params, load_controller_params
+from rgc.reference.controller import ControllerOracle, local_project, Spline, zoh_step_matrix
+
+TOL = 1e-9
+VEC_FIELDS = ("U_p", "U_v", "PD_p", "PD_v", "xd_cmd", "dx_cmd", "x_ref", "xd_ref", "e", "ed")
+SCALAR_FIELDS = ("A_p", "A_v", "c_p", "c_v", "P_hat", "V_hat", "S", "port_energy", "reference_energy")
+
+
+@pytest.fixture(scope="module")
+def traj(reference_csv):
+    return rgc.ReferenceTrajectory.from_csv(str(reference_csv))
+
+
+def _estimator_oracle():
+    """rgc.reference.estimator's filter if it offers a stepping API, else None (then the C++
+    estimate is the oracle's input: the estimator has its own side-by-side tests)."""
+    try:
+        from rgc.reference import estimator as ref_est  # noqa: F401
+    except ImportError:
+        return None
+    return None
+
+
+def random_measurements(traj, n, rng, *, jumpy=False):
+    """n measurements: a random walk near gamma (or independent random points with `jumpy`)."""
+    S = traj.duration
+    s_walk = np.cumsum(rng.uniform(-0.5, 1.5, n) * 0.004) % S
+    pos, vel = traj.evaluate_many(s_walk)
+    out = []
+    for k in range(n):
+        dt = float(rng.uniform(0.0005, 0.003))
+        if jumpy:
+            p, v = traj.evaluate(float(rng.uniform(0, S)))
+            x = np.asarray(p) + rng.normal(0, 0.03, 3)
+            xd = np.asarray(v) + rng.normal(0, 0.1, 3)
+        else:
+            x = pos[k] + rng.normal(0, 0.01, 3)
+            xd = vel[k] + rng.normal(0, 0.03, 3)
+        F_h = rng.normal(0, 6.0, 3)
+        out.append((dt, x, xd, F_h, bool(rng.random() < 0.3)))
+    return out
+
+
+def run_side_by_side(traj, params, measurements, rollout_tol=TOL):
+    ctrl = rgc.GuidanceController(params, traj)
+    d = dump_controller_params(params)
+    oracle = ControllerOracle(d, traj.knots, traj.coefficients)
+    out = ctrl.make_output()
+    worst = 0.0
+    rollouts = 0
+    for (dt, x, xd, F_h, speaking) in measurements:
+        ctrl.step(rgc.Measurement(dt, x, xd, F_h, speaking), out)
+        got = out.to_dict()
+        want = oracle.step(dt, x, xd, F_h, speaking, s=got["s"],
+                           estimate=(got["P_hat"], got["V_hat"], got["belief"]))
+        for f in VEC_FIELDS:
+            err = float(np.max(np.abs(np.asarray(got[f]) - want[f])))
+            worst = max(worst, err)
+            assert err < TOL, (f, got[f], want[f])
+        for f in SCALAR_FIELDS:
+            err = abs(got[f] - want[f])
+            worst = max(worst, err)
+            assert err < TOL, (f, got[f], want[f])
+        assert got["rollout_updated"] == want["rollout_updated"]
+        if want["rollout_updated"]:
+            rollouts += 1
+            err = float(np.max(np.abs(got["rollout"] - want["rollout"])))
+            worst = max(worst, err)
+            assert err < rollout_tol, ("rollout", err)
+            assert np.max(np.abs(got["rollout_impulse"] - want["rollout_impulse"])) < rollout_tol
+    return worst, rollouts
+
+
+def test_ten_thousand_random_ticks_agree_with_the_numpy_oracle(traj):
+    rng = np.random.default_rng(1)
+    p = rgc.ControllerParams()
+    p.rollout.every_k_ticks = 25  # the rollout is checked on 400 of the ticks (below: every tick)
+    meas = random_measurements(traj, 7000, rng) + random_measurements(traj, 3000, rng, jumpy=True)
+    worst, rollouts = run_side_by_side(traj, p, meas)
+    assert rollouts == 400
+    assert worst < TOL
+
+
+@pytest.mark.parametrize("variant", ["baseline", "baseline_fixed", "physical_only", "verbal_only",
+                                     "prototype_rollout", "affine", "scaled_gains", "anisotropic"])
+def test_modes_and_options_agree_with_the_numpy_oracle(traj, variant):
+    rng = np.random.default_rng(abs(hash(variant)) % 2**32)
+    cfg: dict = {}
+    if variant.startswith("baseline"):
+        cfg = {"mode": "baseline", "baseline": {"allocation": "fixed" if variant.endswith("fixed")
+                                                 else "variable_admittance"}}
+    elif variant in ("physical_only", "verbal_only"):
+        cfg = {"mode": variant}
+    elif variant == "prototype_rollout":
+        cfg = {"rollout": {"dynamics": "verbal_channel", "allocation_factor": False}}
+    elif variant == "affine":
+        cfg = {"allocation": {"cost_law": "affine", "c_p_coefficients": [0.1, 1.0, 0.2],
+                              "c_v_coefficients": [1.5, 0.3, -1.2]}}
+    elif variant == "scaled_gains":
+        cfg = {"mode": "baseline", "gains": {"scale": {"baseline": {"physical": 4.0, "verbal": 2.0}}},
+               "admittance": {"M": 4.0}}
+    elif variant == "anisotropic":
+        A = rng.normal(size=(3, 3))
+        cfg = {"admittance": {"M": [1.5, 2.0, 2.5], "B": (A @ A.T + 10 * np.eye(3)).tolist()},
+               "gains": {"K_p": [[20, 2, 0], [2, 15, 1], [0, 1, 18]], "B_v": [4, 5, 6]}}
+    p = load_controller_params(cfg)
+    p.rollout.every_k_ticks = 3
+    # With the prototype's open-loop rollout the predicted state drifts far from gamma; near the
+    # path's rest ends |gamma'|^2 + r . gamma'' -> 0 there, s* is ill-conditioned and 1e-16
+    # differences of the two implementations can move it visibly (docs/controller.md). The
+    # closed-loop default keeps the prediction near gamma and agrees to 1e-9.
+    rollout_tol = 1e-6 if variant == "prototype_rollout" else TOL
+    worst, rollouts = run_side_by_side(traj, p, random_measurements(traj, 600, rng), rollout_tol)
+    assert worst < rollout_tol
+    assert rollouts == (0 if variant == "physical_only" else 200)
+
+
+def test_projection_is_near_the_global_minimum(traj):
+    from rgc.reference.trajectory import SplineOracle
+
+    spline = SplineOracle.of(traj)
+    rng = np.random.default_rng(3)
+    ctrl = rgc.GuidanceController(rgc.ControllerParams(), traj)
+    tol = traj.projection_options.jump_tolerance_m
+    for (dt, x, xd, F_h, _) in random_measurements(traj, 60, rng):
+        out = ctrl.step(dt, x, xd, F_h)
+        _, d_global = spline.project(x)
+        d = float(np.linalg.norm(out.x_ref - x))
+        assert d >= d_global - 1e-9
+        assert d <= d_global + tol
+
+
+def test_local_project_finds_interior_minima(traj):
+    # Eq. (43) for the rollout's own search: e orthogonal to gamma'(s*) at interior minima.
+    spline = Spline(traj.knots, traj.coefficients)
+    rng = np.random.default_rng(4)
+    for _ in range(200):
+        s0 = float(rng.uniform(0.5, traj.duration - 0.5))
+        p, v = traj.evaluate(s0)
+        n = np.cross(v, rng.normal(size=3))
+        x = np.asarray(p) + 0.01 * n / np.linalg.norm(n)
+        s, g, gd, _ = local_project(spline, x, s0 + 0.05, 0.25, 30, 1e-14)
+        assert abs((x - g) @ gd) / np.linalg.norm(gd) < 1e-9
+
+
+def test_rollout_first_sample_and_impulse(traj):
+    ctrl = rgc.GuidanceController(rgc.ControllerParams(), traj)
+    out = ctrl.step(0.002, traj.evaluate(1.0)[0] + np.array([0.01, -0.02, 0.0]), np.zeros(3), np.array([1.0, 2, 3]))
+    d = out.to_dict()
+    assert d["rollout"].shape == (256, 3)
+    assert d["rollout_dt"] == pytest.approx(4.0 / 256)
+    np.testing.assert_allclose(d["rollout"][0], d["PD_v"] / (1 + d["A_v"]), atol=1e-12)  # Eq. (39)
+    np.testing.assert_allclose(d["rollout_impulse"], d["rollout"].sum(axis=0) * 4.0 / 256, atol=1e-12)
+    # The public rollout entry point reproduces it.
+    prof, imp = ctrl.rollout(traj.evaluate(1.0)[0] + np.array([0.01, -0.02, 0.0]), np.zeros(3), d["s"], d["A_p"],
+                             d["A_v"], d["outward"])
+    np.testing.assert_allclose(prof, d["rollout"], atol=1e-12)
+
+
+def test_output_dict_has_the_telemetry_fields(traj):
+    ctrl = rgc.GuidanceController(rgc.ControllerParams(), traj)
+    d = ctrl.step(0.002, np.zeros(3), np.zeros(3), np.zeros(3)).to_dict()
+    for key in ("U_p", "U_v", "xd_cmd", "A_p", "A_v", "P_hat", "V_hat", "c_p", "c_v", "belief", "s", "x_ref", "xd_ref",
+                "e", "ed", "repetition", "outward", "progress", "S", "port_energy", "status", "rollout",
+                "rollout_impulse", "rollout_valid"):
+        assert key in d
+    assert d["belief"].shape == (4,)
+    assert math.isclose(d["A_p"] + d["A_v"], 1.0)
+
+
+def test_bad_inputs(traj):
+    ctrl = rgc.GuidanceController(rgc.ControllerParams(), traj)
+    with pytest.raises(rgc.InvalidArgument, match="x must have 3 entries"):
+        ctrl.step(0.002, np.zeros(2), np.zeros(3), np.zeros(3))
+    out = ctrl.step(0.002, np.array([np.nan, 0, 0]), np.zeros(3), np.zeros(3))
+    assert out.status & rgc.kStatusNonFiniteInput
+    assert np.all(out.xd_cmd == 0)
+    out = ctrl.step(-1.0, np.zeros(3), np.zeros(3), np.zeros(3))
+    assert out.status & rgc.kStatusBadDt
+    p = rgc.ControllerParams()
+    K = np.eye(3)
+    K[2, 2] = -1
+    p.gains.K_p = K
+    with pytest.raises(rgc.ConfigError, match="gains.K_p: not positive definite"):
+        rgc.GuidanceController(p, traj)
+
+
+def test_allocation_bindings():
+    w = rgc.allocate(0.2, 0.6)
+    c_p, c_v = 0.5 * (0.2 + 0.6), 1 - 0.6
+    assert w.c_p == pytest.approx(c_p) and w.c_v == pytest.approx(c_v)
+    assert w.A_p == pytest.approx(c_v / (c_p + c_v))
+    assert w.A_p + w.A_v == 1.0
+    assert rgc.weights_from_costs(0.0, 0.0).A_p == 0.5
+    assert rgc.variable_admittance_weight([3, 0, 0], [1, 0, 0], 0.02) == pytest.approx(1 - math.exp(-0.04))
+
+
+def test_admittance_binding_matches_the_matrix_exponential():
+    p = rgc.AdmittanceParams()
+    p.M = np.diag([1.0, 2.0, 3.0])
+    p.B = np.array([[10.0, 1.0, 0.0], [1.0, 12.0, 2.0], [0.0, 2.0, 9.0]])
+    a = rgc.Admittance(p)
+    a.reset(np.array([0.1, -0.2, 0.05]))
+    Phi = zoh_step_matrix(p.M, p.B, 0.013)
+    z = Phi @ np.concatenate([np.zeros(3), [0.1, -0.2, 0.05], [1.0, -2.0, 3.0]])
+    xd, dx = a.step(0.013, np.array([1.0, -2.0, 3.0]))
+    np.testing.assert_allclose(xd, z[3:6], atol=1e-13)
+    np.testing.assert_allclose(dx, z[0:3], atol=1e-13)
