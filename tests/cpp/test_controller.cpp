@@ -72,7 +72,8 @@ TEST(Controller, AdaptiveLawsFollowEqs9To13And34To35) {
     }
     EXPECT_TRUE(out.rollout_updated);
     // Eq. (39) at tau = t: the first sample is this tick's PD_v / (1 + A_v).
-    expect_near3(out.rollout.row(0).transpose(), PD_v / (1.0 + out.A_v), 1e-12, "rollout[0]");
+    // (1e-9: sample 0 re-projects x with the rollout's own Newton search, which refines s* further.)
+    expect_near3(out.rollout.row(0).transpose(), PD_v / (1.0 + out.A_v), 1e-9, "rollout[0]");
     expect_near3(out.rollout_impulse, out.rollout_dt * out.rollout.colwise().sum().transpose(), 1e-12, "impulse");
   }
 }
@@ -104,7 +105,7 @@ TEST(Controller, BaselineModes) {
             expect_near3(out.U_p, PD_p - A_p * m.F_h, 1e-12, "U_p");
             expect_near3(out.U_v, PD_v, 1e-12, "U_v");
             EXPECT_TRUE(out.rollout_updated);
-            expect_near3(out.rollout.row(0).transpose(), PD_v, 1e-12, "rollout[0] (no 1/(1+A_v): U_v = PD_v)");
+            expect_near3(out.rollout.row(0).transpose(), PD_v, 1e-9, "rollout[0] (no 1/(1+A_v): U_v = PD_v)");
             break;
           case ControlMode::PhysicalOnly:
             expect_near3(out.U_p, PD_p - A_p * m.F_h, 1e-12, "U_p");

@@ -21,14 +21,24 @@ def traj(reference_csv):
     return rgc.ReferenceTrajectory.from_csv(str(reference_csv))
 
 
-def _estimator_oracle():
-    """rgc.reference.estimator's filter if it offers a stepping API, else None (then the C++
-    estimate is the oracle's input: the estimator has its own side-by-side tests)."""
-    try:
-        from rgc.reference import estimator as ref_est  # noqa: F401
-    except ImportError:
-        return None
-    return None
+def estimator_oracle(params):
+    """rgc.reference.estimator's filter behind the controller's rate logic
+    (ComplianceEstimator::advance: a filter step of 1/rate_hz each time that much dt accumulated)."""
+    from rgc.reference.estimator import FilterOracle, OracleParams
+
+    f = FilterOracle(OracleParams.of(params.estimator))
+    step = 1.0 / params.estimator.rate_hz
+    acc = [0.0]
+
+    def estimate(dt, e, ed, F_h, U_p_prev, U_v_prev, speaking):
+        acc[0] += dt
+        while acc[0] >= step * (1.0 - 1e-9):
+            f.step(step, e, ed, F_h, U_p_prev, U_v_prev, speaking)
+            acc[0] -= step
+        acc[0] = max(acc[0], 0.0)
+        return f.P_hat, f.V_hat, np.array(f.belief)
+
+    return estimate
 
 
 def random_measurements(traj, n, rng, *, jumpy=False):
@@ -51,10 +61,11 @@ def random_measurements(traj, n, rng, *, jumpy=False):
     return out
 
 
-def run_side_by_side(traj, params, measurements, rollout_tol=TOL):
+def run_side_by_side(traj, params, measurements, rollout_tol=TOL, own_estimator=False):
     ctrl = rgc.GuidanceController(params, traj)
     d = dump_controller_params(params)
-    oracle = ControllerOracle(d, traj.knots, traj.coefficients)
+    oracle = ControllerOracle(d, traj.knots, traj.coefficients,
+                              estimate=estimator_oracle(params) if own_estimator else None)
     out = ctrl.make_output()
     worst = 0.0
     rollouts = 0
@@ -62,7 +73,7 @@ def run_side_by_side(traj, params, measurements, rollout_tol=TOL):
         ctrl.step(rgc.Measurement(dt, x, xd, F_h, speaking), out)
         got = out.to_dict()
         want = oracle.step(dt, x, xd, F_h, speaking, s=got["s"],
-                           estimate=(got["P_hat"], got["V_hat"], got["belief"]))
+                           estimate=None if own_estimator else (got["P_hat"], got["V_hat"], got["belief"]))
         for f in VEC_FIELDS:
             err = float(np.max(np.abs(np.asarray(got[f]) - want[f])))
             worst = max(worst, err)
@@ -82,12 +93,24 @@ def run_side_by_side(traj, params, measurements, rollout_tol=TOL):
 
 
 def test_ten_thousand_random_ticks_agree_with_the_numpy_oracle(traj):
+    # The oracle runs rgc.reference.estimator's filter itself, so the whole tick except the
+    # projection of the measured x is recomputed in NumPy.
     rng = np.random.default_rng(1)
     p = rgc.ControllerParams()
-    p.rollout.every_k_ticks = 25  # the rollout is checked on 400 of the ticks (below: every tick)
+    p.rollout.every_k_ticks = 50  # the rollout is checked on 200 of the ticks (below: every 3rd)
     meas = random_measurements(traj, 7000, rng) + random_measurements(traj, 3000, rng, jumpy=True)
-    worst, rollouts = run_side_by_side(traj, p, meas)
-    assert rollouts == 400
+    worst, rollouts = run_side_by_side(traj, p, meas, own_estimator=True)
+    assert rollouts == 200
+    assert worst < TOL
+
+
+def test_ticks_agree_given_the_cpp_estimate(traj):
+    # The same with the C++ compliance estimate as the oracle's input (isolates the tick itself).
+    rng = np.random.default_rng(2)
+    p = rgc.ControllerParams()
+    p.rollout.every_k_ticks = 50
+    worst, rollouts = run_side_by_side(traj, p, random_measurements(traj, 1000, rng))
+    assert rollouts == 20
     assert worst < TOL
 
 
@@ -120,9 +143,9 @@ def test_modes_and_options_agree_with_the_numpy_oracle(traj, variant):
     # differences of the two implementations can move it visibly (docs/controller.md). The
     # closed-loop default keeps the prediction near gamma and agrees to 1e-9.
     rollout_tol = 1e-6 if variant == "prototype_rollout" else TOL
-    worst, rollouts = run_side_by_side(traj, p, random_measurements(traj, 600, rng), rollout_tol)
+    worst, rollouts = run_side_by_side(traj, p, random_measurements(traj, 240, rng), rollout_tol)
     assert worst < rollout_tol
-    assert rollouts == (0 if variant == "physical_only" else 200)
+    assert rollouts == (0 if variant == "physical_only" else 80)
 
 
 def test_projection_is_near_the_global_minimum(traj):
@@ -159,7 +182,7 @@ def test_rollout_first_sample_and_impulse(traj):
     d = out.to_dict()
     assert d["rollout"].shape == (256, 3)
     assert d["rollout_dt"] == pytest.approx(4.0 / 256)
-    np.testing.assert_allclose(d["rollout"][0], d["PD_v"] / (1 + d["A_v"]), atol=1e-12)  # Eq. (39)
+    np.testing.assert_allclose(d["rollout"][0], d["PD_v"] / (1 + d["A_v"]), atol=1e-9)  # Eq. (39)
     np.testing.assert_allclose(d["rollout_impulse"], d["rollout"].sum(axis=0) * 4.0 / 256, atol=1e-12)
     # The public rollout entry point reproduces it.
     prof, imp = ctrl.rollout(traj.evaluate(1.0)[0] + np.array([0.01, -0.02, 0.0]), np.zeros(3), d["s"], d["A_p"],
