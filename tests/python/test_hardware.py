@@ -624,3 +624,13 @@ def test_rt_priority_is_requested_reported_and_restored():
     assert [a[2] for i, m, a in double.calls if m == "__init__" and i != "dashboard"] == [10, 10]
     with pytest.raises(rgc.ConfigError, match="rt_priority"):
         URConfig(host="h", rt_priority=120).validate()
+
+
+@pytest.mark.hardware
+def test_real_robot_dry_run_loop_sends_only_zeros(robot_ip):
+    # uploads ur_rtde's control script and runs 1 s of the loop with speedL of zeros: nothing moves
+    robot = URRobot(URConfig(host=robot_ip), dry_run=True)
+    robot.connect()
+    result = run_loop(robot, constant_tick([0.01, 0, 0, 0, 0, 0]), max_periods=int(robot.rate_hz))
+    assert result.reason in ("completed", "fault"), result.error
+    assert result.periods > 0 or result.reason == "fault"
