@@ -61,13 +61,16 @@ class SplineLocalProjector {
     evaluate(s, hint, ev);
     Vec3 r = ev.p - x;
     double f = 0.5 * r.squaredNorm();
+    Eval ev_new;
     for (int it = 0; it < max_iterations; ++it) {
       const double g = r.dot(ev.v);                    // f'(s)
       const double vv = ev.v.squaredNorm();
       const double h = vv + r.dot(ev.a);               // f''(s)
       double step;
+      bool newton = false;
       if (h > 0.1 * vv && h > 0.0) {
         step = -g / h;                                 // Newton
+        newton = true;
       } else if (vv > 0.0) {
         step = -g / vv;                                // Gauss-Newton (always a descent direction)
       } else {
@@ -80,25 +83,29 @@ class SplineLocalProjector {
       step = std::min(window, std::max(-window, step));
       double s_new = std::min(hi, std::max(lo, s + step));
       if (s_new == s) break;
+      evaluate(s_new, hint, ev_new);
+      double f_new = 0.5 * (ev_new.p - x).squaredNorm();
       // Backtracking: never accept an increase of f -- for steps above kBacktrackAbove only. Below
       // it the comparison of f is at rounding level (f changes by f'' step^2 / 2) and would stop
       // Newton early; there Newton is in its quadratic basin and the step is taken as is.
-      Vec3 p_new = position(s_new, hint);
-      double f_new = 0.5 * (p_new - x).squaredNorm();
-      int halvings = 0;
-      while (std::abs(s_new - s) > kBacktrackAbove && f_new > f && halvings < 30) {
-        s_new = s + 0.5 * (s_new - s);
-        p_new = position(s_new, hint);
-        f_new = 0.5 * (p_new - x).squaredNorm();
-        ++halvings;
+      if (std::abs(s_new - s) > kBacktrackAbove) {
+        int halvings = 0;
+        while (f_new > f && halvings < 30) {
+          s_new = s + 0.5 * (s_new - s);
+          evaluate(s_new, hint, ev_new);
+          f_new = 0.5 * (ev_new.p - x).squaredNorm();
+          ++halvings;
+        }
+        if (f_new > f) break;
       }
-      if (std::abs(s_new - s) > kBacktrackAbove && f_new > f) break;
       const double moved = std::abs(s_new - s);
       s = s_new;
-      evaluate(s, hint, ev);
+      ev = ev_new;
       r = ev.p - x;
       f = 0.5 * r.squaredNorm();
-      if (moved < tolerance) break;
+      // Converged: a step below the tolerance, or a Newton step so small that the next one (the
+      // square of it, quadratic convergence) is below any tolerance of interest.
+      if (moved < tolerance || (newton && moved < kQuadraticStop)) break;
     }
     x_ref = ev.p;
     xd_ref = ev.v;
@@ -106,6 +113,7 @@ class SplineLocalProjector {
   }
 
   static constexpr double kBacktrackAbove = 1e-6;  // [s]
+  static constexpr double kQuadraticStop = 1e-7;   // [s]
 
  private:
   const std::vector<double>* knots_;

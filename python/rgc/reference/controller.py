@@ -56,6 +56,7 @@ class Spline:
 
 
 BACKTRACK_ABOVE = 1e-6  # [s]
+QUADRATIC_STOP = 1e-7   # [s] a Newton step this small ends the search (the next would be ~its square)
 
 
 def local_project(spline: Spline, x, s0: float, window: float, max_iterations: int, tolerance: float,
@@ -73,8 +74,10 @@ def local_project(spline: Spline, x, s0: float, window: float, max_iterations: i
         g = float(r @ v)
         vv = float(v @ v)
         h = vv + float(r @ a)
+        newton = False
         if h > 0.1 * vv and h > 0.0:
             step = -g / h
+            newton = True
         elif vv > 0.0:
             step = -g / vv
         else:
@@ -85,23 +88,24 @@ def local_project(spline: Spline, x, s0: float, window: float, max_iterations: i
         s_new = min(hi, max(lo, s + step))
         if s_new == s:
             break
-        p_new, _, _, hint = spline.evaluate(s_new, hint)
-        f_new = 0.5 * float((p_new - x) @ (p_new - x))
-        halvings = 0
+        pn, vn, an, hint = spline.evaluate(s_new, hint)
+        f_new = 0.5 * float((pn - x) @ (pn - x))
         # Backtrack only for steps above BACKTRACK_ABOVE: below it f is compared at rounding level.
-        while abs(s_new - s) > BACKTRACK_ABOVE and f_new > f and halvings < 30:
-            s_new = s + 0.5 * (s_new - s)
-            p_new, _, _, hint = spline.evaluate(s_new, hint)
-            f_new = 0.5 * float((p_new - x) @ (p_new - x))
-            halvings += 1
-        if abs(s_new - s) > BACKTRACK_ABOVE and f_new > f:
-            break
+        if abs(s_new - s) > BACKTRACK_ABOVE:
+            halvings = 0
+            while f_new > f and halvings < 30:
+                s_new = s + 0.5 * (s_new - s)
+                pn, vn, an, hint = spline.evaluate(s_new, hint)
+                f_new = 0.5 * float((pn - x) @ (pn - x))
+                halvings += 1
+            if f_new > f:
+                break
         moved = abs(s_new - s)
         s = s_new
-        p, v, a, hint = spline.evaluate(s, hint)
+        p, v, a = pn, vn, an
         r = p - x
         f = 0.5 * float(r @ r)
-        if moved < tolerance:
+        if moved < tolerance or (newton and moved < QUADRATIC_STOP):
             break
     return s, p, v, hint
 
