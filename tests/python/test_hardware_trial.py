@@ -82,3 +82,28 @@ def test_hardware_trial_records_a_protective_stop(tmp_path):
     assert not result.completed
     faults = [e for e in read_trial(out).events if e["type"] == "fault"]
     assert len(faults) == 1 and faults[0]["fault"] == "PROTECTIVE_STOP"
+
+
+def test_study_trial_command_runs_on_the_robot(tmp_path, monkeypatch, capsys):
+    # rgc-study trial --robot ur5e --robot-ip IP, with the ur_rtde test double behind the backend
+    import rgc.robots.trial as hw_trial
+    from rgc.cli import main
+    from rgc.sim.telemetry import read_trial
+
+    double = URRTDEDouble(force=push_along_the_exercise)
+    real = hw_trial.hardware_trial_function
+
+    def with_double(cfg, **kw):
+        cfg.still_window_s = 0.02
+        return real(cfg, control_factory=double.control_factory, receive_factory=double.receive_factory,
+                    dashboard_factory=double.dashboard_factory, **kw)
+
+    monkeypatch.setattr(hw_trial, "hardware_trial_function", with_double)
+    out = tmp_path / "real-trial"
+    code = main(["trial", "--condition", "adaptive", "--P", "1", "--V", "1", "--robot", "ur5e",
+                 "--robot-ip", "192.0.2.10", "--out", str(out)])
+    assert code == 0, capsys.readouterr().err
+    files = read_trial(out)
+    assert files.info is not None and files.info["condition"] == "adaptive"
+    assert len(files.telemetry) > 0 and "speedL" in control_names(double)
+    assert control_names(double)[-3:] == ["speedStop", "stopScript", "disconnect"]
