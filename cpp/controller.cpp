@@ -233,12 +233,15 @@ void GuidanceController::rollout(const Vec3& x, const Vec3& xd, double s0, const
   state.s_prev = s0;
   state.initialized = true;
   int hint = 0;
-  double s = s0;
+  double s = std::min(trajectory_.duration(), std::max(0.0, s0));
+  detail::SplineLocalProjector::Eval at_s;  // gamma, gamma', gamma'' at s: the warm start of the next sample
+  local.evaluate(s, hint, at_s);
   Vec3 xk = x, xdk = xd, x_ref, gamma_d, U_v, u, xd1, dx;
   impulse.setZero();
   for (int k = 0; k < N; ++k) {
     if (rp.projection == RolloutProjection::Local) {
-      s = local.project(xk, s, rp.local_window_s, rp.max_newton_iterations, rp.newton_tolerance_s, hint, x_ref, gamma_d);
+      s = local.project_warm(xk, s, rp.local_window_s, rp.max_newton_iterations, rp.newton_tolerance_s, hint, at_s,
+                             x_ref, gamma_d);
     } else {
       const Projection pr = trajectory_.project(xk, state);
       s = pr.s;

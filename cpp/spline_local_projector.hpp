@@ -54,11 +54,18 @@ class SplineLocalProjector {
   // s* near s0 (see the file comment); `hint` is the segment warm start. Writes gamma(s*), gamma'(s*).
   double project(const Vec3& x, double s0, double window, int max_iterations, double tolerance, int& hint,
                  Vec3& x_ref, Vec3& xd_ref) const noexcept {
+    Eval ev;
+    evaluate(std::min(S_, std::max(0.0, s0)), hint, ev);
+    return project_warm(x, s0, window, max_iterations, tolerance, hint, ev, x_ref, xd_ref);
+  }
+
+  // As project, with `ev` holding gamma, gamma', gamma'' at s0 in [0, S] on entry (e.g. the result
+  // of the previous call, which saves one evaluation) and at s* on return.
+  double project_warm(const Vec3& x, double s0, double window, int max_iterations, double tolerance, int& hint,
+                      Eval& ev, Vec3& x_ref, Vec3& xd_ref) const noexcept {
     const double lo = std::max(0.0, s0 - window);
     const double hi = std::min(S_, s0 + window);
     double s = std::min(hi, std::max(lo, s0));
-    Eval ev;
-    evaluate(s, hint, ev);
     Vec3 r = ev.p - x;
     double f = 0.5 * r.squaredNorm();
     Eval ev_new;
