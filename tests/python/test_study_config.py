@@ -82,3 +82,13 @@ def test_params_file_replaces_controller_and_drops_mode(tmp_path):
     params.write_text('mode = "adaptive"\n[admittance]\nM = 2.0\nB = 17.7\n')
     cfg = config.load(None, params=params)
     assert cfg["controller"] == {"admittance": {"M": 2.0, "B": 17.7}}
+
+
+def test_controller_and_learner_sections_are_checked_by_their_loaders():
+    pytest.importorskip("rgc.config")
+    with pytest.raises(rgc.ConfigError, match=r"^controller: .*gainz"):
+        config.resolve({"controller": {"gainz": {}}})
+    with pytest.raises(rgc.ConfigError, match=r"^learner: population\.tempo\.sigma"):
+        config.resolve({"learner": {"tempo": {"sigma": -1.0}}})
+    ok = config.resolve({"controller": {"gains": {"K_p": 57.0}}, "learner": {"tempo": {"sigma": 0.1}}})
+    assert ok["controller"] == {"gains": {"K_p": 57.0}}
