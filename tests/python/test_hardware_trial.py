@@ -107,3 +107,31 @@ def test_study_trial_command_runs_on_the_robot(tmp_path, monkeypatch, capsys):
     assert files.info is not None and files.info["condition"] == "adaptive"
     assert len(files.telemetry) > 0 and "speedL" in control_names(double)
     assert control_names(double)[-3:] == ["speedStop", "stopScript", "disconnect"]
+
+
+def test_hw_trial_fallback_command(tmp_path, monkeypatch, capsys):
+    # without the study's trial hook, rgc-study hw-trial runs the same trial and writes trial.json
+    import argparse
+
+    import rgc.robots.cli as hw_cli
+    import rgc.robots.trial as hw_trial
+    from rgc.sim.telemetry import read_trial
+
+    double = URRTDEDouble(force=push_along_the_exercise)
+    real = hw_trial.hardware_trial_function
+    monkeypatch.setattr(hw_trial, "hardware_trial_function",
+                        lambda cfg, **kw: real(cfg, control_factory=double.control_factory,
+                                               receive_factory=double.receive_factory,
+                                               dashboard_factory=double.dashboard_factory, **kw))
+    monkeypatch.setattr(hw_cli, "_study_offers_trial_hook", lambda: False)
+    parser = argparse.ArgumentParser()
+    hw_cli.register(parser.add_subparsers())
+    out = tmp_path / "hw"
+    hw = tmp_path / "hw.toml"
+    hw.write_text("still_window_s = 0.02\n")
+    args = parser.parse_args(["hw-trial", "--condition", "baseline", "--robot-ip", "192.0.2.10", "--time-limit", "0.5",
+                              "--hw-config", str(hw), "--out", str(out)])
+    assert args.func(args) == 0
+    info = read_trial(out).info
+    assert info["condition"] == "baseline" and info["periods"] == 250 and info["stop_reason"] == "completed"
+    assert "baseline on ur5e at 192.0.2.10" in capsys.readouterr().out
