@@ -634,3 +634,17 @@ def test_real_robot_dry_run_loop_sends_only_zeros(robot_ip):
     result = run_loop(robot, constant_tick([0.01, 0, 0, 0, 0, 0]), max_periods=int(robot.rate_hz))
     assert result.reason in ("completed", "fault"), result.error
     assert result.periods > 0 or result.reason == "fault"
+
+
+def test_the_double_has_ur_rtdes_method_names():
+    # runs where the extra is installed: every method the double offers exists in ur_rtde
+    rtde_control = pytest.importorskip("rtde_control")
+    rtde_receive = pytest.importorskip("rtde_receive")
+    dashboard_client = pytest.importorskip("dashboard_client")
+    from rgc.robots import ur_rtde_double as d
+
+    for fake, real in ((d.FakeRTDEControlInterface, rtde_control.RTDEControlInterface),
+                       (d.FakeRTDEReceiveInterface, rtde_receive.RTDEReceiveInterface),
+                       (d.FakeDashboardClient, dashboard_client.DashboardClient)):
+        public = {n for n in dir(fake) if not n.startswith("_")}
+        assert public <= set(dir(real)), public - set(dir(real))
