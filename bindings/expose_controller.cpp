@@ -303,6 +303,10 @@ RGC_EXPOSE(controller, 20) {
           py::arg("dt"), py::arg("x"), py::arg("xd"), py::arg("F_h"), py::arg("speaking") = false,
           "one tick from NumPy inputs; returns a new ControllerOutput (use .to_dict() for a dict)")
       .def("reset", &GuidanceController::reset)
+      .def("set_estimate_override", &GuidanceController::set_estimate_override, py::arg("P_hat"), py::arg("V_hat"),
+           "adaptive mode: use these P_hat, V_hat instead of the filter's (oracle / fixed-weight ablations)")
+      .def("clear_estimate_override", &GuidanceController::clear_estimate_override)
+      .def_property_readonly("estimate_overridden", &GuidanceController::estimate_overridden)
       .def_property_readonly("params", &GuidanceController::params, py::return_value_policy::copy)
       .def_property_readonly("K_p", [](const GuidanceController& c) { return Mat3(c.K_p()); }, "effective (scaled)")
       .def_property_readonly("B_p", [](const GuidanceController& c) { return Mat3(c.B_p()); })
@@ -312,7 +316,7 @@ RGC_EXPOSE(controller, 20) {
           "rollout",
           [](const GuidanceController& c, const Eigen::Ref<const VecX>& x, const Eigen::Ref<const VecX>& xd, double s0,
              double A_p, double A_v, bool outward) {
-            PassTracker passes(c.trajectory().duration(), c.params().passes);
+            PassTracker passes(c.trajectory(), c.params().passes);
             if (!outward) passes.update(c.trajectory().duration());  // turn at full extension
             RolloutMatrix profile(c.params().rollout.samples, 3);
             Vec3 impulse;

@@ -177,10 +177,18 @@ RGC_EXPOSE(trajectory, 10) {
   py::class_<PassOptions>(m, "PassOptions", "Options of PassTracker")
       .def(py::init<>())
       .def_readwrite("repetitions", &PassOptions::repetitions, "R out-and-back repetitions")
-      .def_readwrite("end_tolerance_s", &PassOptions::end_tolerance_s, "[s] s* within this of an end turns the pass");
+      .def_readwrite("end_tolerance_s", &PassOptions::end_tolerance_s, "[s] s* within this of an end turns the pass")
+      .def_readwrite("end_tolerance_m", &PassOptions::end_tolerance_m,
+                     "[m] or within this arc length of an end (trajectory constructor)")
+      .def_readwrite("reversal_fraction", &PassOptions::reversal_fraction,
+                     "a turn of the hand past this fraction of the arc length turns the pass (>= 1: off)")
+      .def_readwrite("reversal_s", &PassOptions::reversal_s, "[s] how far s* must move back to count as a turn");
 
   py::class_<PassTracker>(m, "PassTracker", "Turns the stream of s* into passes and repetitions")
       .def(py::init<double, PassOptions>(), py::arg("duration_s"), py::arg("options") = PassOptions{})
+      .def(py::init([](const PyReferenceTrajectory& t, const PassOptions& o) { return PassTracker(t.trajectory, o); }),
+           py::arg("trajectory"), py::arg("options") = PassOptions{},
+           "turns by end_tolerance_s or by end_tolerance_m of arc length, whichever comes first")
       .def("reset", &PassTracker::reset)
       .def("update", &PassTracker::update, py::arg("s_star"), "feed s* [s]; returns the updated ExerciseProgress")
       .def_property_readonly("progress", &PassTracker::progress)

@@ -1,6 +1,7 @@
 #include "rgc/controller.hpp"
 
 #include <cmath>
+#include <algorithm>
 #include <string>
 
 #include "rgc/error.hpp"
@@ -151,7 +152,7 @@ GuidanceController::GuidanceController(const ControllerParams& params, const Ref
       trajectory_(trajectory),
       estimator_(params_.estimator),
       admittance_(params_.admittance),
-      passes_(trajectory.duration(), params_.passes) {
+      passes_(trajectory, params_.passes) {
   const GainScale& sc = params_.gains.scale(params_.mode);
   K_p_ = sc.physical * params_.gains.K_p;
   B_p_ = sc.physical * params_.gains.B_p;
@@ -160,6 +161,16 @@ GuidanceController::GuidanceController(const ControllerParams& params, const Ref
   K_storage_ = params_.mode == ControlMode::VerbalOnly ? Mat3::Zero() : K_p_;
   rollout_step_ = admittance_.coefficients(params_.rollout.horizon_s / params_.rollout.samples);
   reset();
+}
+
+void GuidanceController::set_estimate_override(double P_hat, double V_hat) {
+  if (!std::isfinite(P_hat) || !std::isfinite(V_hat)) {
+    throw InvalidArgument("set_estimate_override: P_hat and V_hat must be finite (got " + std::to_string(P_hat) +
+                          ", " + std::to_string(V_hat) + ")");
+  }
+  override_P_hat_ = std::clamp(P_hat, 0.0, 1.0);
+  override_V_hat_ = std::clamp(V_hat, 0.0, 1.0);
+  override_estimate_ = true;
 }
 
 ControllerOutput GuidanceController::make_output() const { return ControllerOutput(params_.rollout.samples); }
@@ -317,8 +328,8 @@ void GuidanceController::step(const Measurement& in, ControllerOutput& out) noex
     ei.U_v_prev = U_v_prev_;
     ei.speaking = in.speaking;
     if (estimator_.advance(in.dt, ei)) status |= kStatusEstimatorStepped;  // Eqs. (14)-(21)
-    out.P_hat = estimator_.P_hat();
-    out.V_hat = estimator_.V_hat();
+    out.P_hat = override_estimate_ ? override_P_hat_ : estimator_.P_hat();
+    out.V_hat = override_estimate_ ? override_V_hat_ : estimator_.V_hat();
     out.belief = estimator_.belief();
     const AllocationWeights w = allocate(out.P_hat, out.V_hat, params_.allocation);  // Eqs. (22)-(35)
     out.c_p = w.c_p;

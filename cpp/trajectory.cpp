@@ -365,6 +365,26 @@ void ReferenceTrajectory::build_scan() {
 
 double ReferenceTrajectory::duration() const noexcept { return knots_.back(); }
 double ReferenceTrajectory::length() const noexcept { return cumulative_length_.back(); }
+
+double ReferenceTrajectory::arc_length(double s) const noexcept {
+  const double S = knots_.back();
+  s = std::clamp(s, 0.0, S);
+  const auto it = std::upper_bound(knots_.begin(), knots_.end(), s);
+  const std::size_t k = std::min<std::size_t>(static_cast<std::size_t>(std::max<std::ptrdiff_t>(it - knots_.begin() - 1, 0)),
+                                              knots_.size() - 2);
+  const double u = (s - knots_[k]) / (knots_[k + 1] - knots_[k]);
+  return cumulative_length_[k] + u * (cumulative_length_[k + 1] - cumulative_length_[k]);
+}
+
+double ReferenceTrajectory::s_at_arc_length(double l) const noexcept {
+  l = std::clamp(l, 0.0, length());
+  const auto it = std::upper_bound(cumulative_length_.begin(), cumulative_length_.end(), l);
+  const std::size_t k = std::min<std::size_t>(
+      static_cast<std::size_t>(std::max<std::ptrdiff_t>(it - cumulative_length_.begin() - 1, 0)), knots_.size() - 2);
+  const double seg = cumulative_length_[k + 1] - cumulative_length_[k];
+  const double u = seg > 0.0 ? (l - cumulative_length_[k]) / seg : 0.0;
+  return knots_[k] + u * (knots_[k + 1] - knots_[k]);
+}
 const std::vector<double>& ReferenceTrajectory::knots() const noexcept { return knots_; }
 const Eigen::MatrixX3d& ReferenceTrajectory::coefficients() const noexcept { return coeffs_; }
 const ProjectionOptions& ReferenceTrajectory::projection_options() const noexcept { return projection_; }
@@ -577,7 +597,33 @@ Projection ReferenceTrajectory::project(const Vec3& x, ProjectionState& state) c
 // ---------------------------------------------------------------------------------------------
 // PassTracker
 
-PassTracker::PassTracker(double duration_s, PassOptions options) : duration_(duration_s), options_(options) {
+PassTracker::PassTracker(const ReferenceTrajectory& trajectory, PassOptions options)
+    : PassTracker(trajectory.duration(), options) {
+  if (!(options.end_tolerance_m >= 0.0) || !(options.end_tolerance_m < 0.5 * trajectory.length())) {
+    throw ConfigError("PassOptions.end_tolerance_m must be in [0, length/2), got " +
+                      std::to_string(options.end_tolerance_m));
+  }
+  // Whichever tolerance turns first (the more lenient one).
+  s_turn_out_ = std::min(s_turn_out_, trajectory.s_at_arc_length(trajectory.length() - options.end_tolerance_m));
+  s_turn_back_ = std::max(s_turn_back_, trajectory.s_at_arc_length(options.end_tolerance_m));
+  if (options.reversal_fraction < 1.0) {
+    s_reversal_out_ = trajectory.s_at_arc_length(options.reversal_fraction * trajectory.length());
+    s_reversal_back_ = trajectory.s_at_arc_length((1.0 - options.reversal_fraction) * trajectory.length());
+  }
+}
+
+PassTracker::PassTracker(double duration_s, PassOptions options)
+    : duration_(duration_s), options_(options), s_turn_out_(duration_s - options.end_tolerance_s),
+      s_turn_back_(options.end_tolerance_s),
+      s_reversal_out_(options.reversal_fraction < 1.0 ? options.reversal_fraction * duration_s : 2.0 * duration_s),
+      s_reversal_back_(options.reversal_fraction < 1.0 ? (1.0 - options.reversal_fraction) * duration_s : -duration_s) {
+  if (!(options.reversal_fraction > 0.5) || !std::isfinite(options.reversal_fraction)) {
+    throw ConfigError("PassOptions.reversal_fraction must be > 0.5 (>= 1 switches the rule off), got " +
+                      std::to_string(options.reversal_fraction));
+  }
+  if (!(options.reversal_s > 0.0) || !std::isfinite(options.reversal_s)) {
+    throw ConfigError("PassOptions.reversal_s must be finite and > 0, got " + std::to_string(options.reversal_s));
+  }
   if (!(duration_s > 0.0) || !std::isfinite(duration_s)) {
     throw ConfigError("PassTracker: duration_s must be finite and > 0, got " + std::to_string(duration_s));
   }
@@ -590,17 +636,30 @@ PassTracker::PassTracker(double duration_s, PassOptions options) : duration_(dur
   }
 }
 
-void PassTracker::reset() noexcept { progress_ = ExerciseProgress{}; }
+void PassTracker::reset() noexcept {
+  progress_ = ExerciseProgress{};
+  s_extreme_ = 0.0;
+}
 
 const ExerciseProgress& PassTracker::update(double s_star) noexcept {
   if (progress_.completed || !std::isfinite(s_star)) return progress_;
   const double s = std::clamp(s_star, 0.0, duration_);
-  if (progress_.outward && s >= duration_ - options_.end_tolerance_s) {
-    progress_.outward = false;  // reached full extension: turn back along gamma reversed
-  } else if (!progress_.outward && s <= options_.end_tolerance_s) {
-    ++progress_.repetition;  // back at the start: one out-and-back repetition done
-    progress_.outward = true;
-    if (progress_.repetition >= options_.repetitions) progress_.completed = true;
+  if (progress_.outward) {
+    s_extreme_ = std::max(s_extreme_, s);
+    const bool reversed = s_extreme_ >= s_reversal_out_ && s < s_extreme_ - options_.reversal_s;
+    if (s >= s_turn_out_ || reversed) {
+      progress_.outward = false;  // full extension (or the person turned): back along gamma reversed
+      s_extreme_ = s;
+    }
+  } else {
+    s_extreme_ = std::min(s_extreme_, s);
+    const bool reversed = s_extreme_ <= s_reversal_back_ && s > s_extreme_ + options_.reversal_s;
+    if (s <= s_turn_back_ || reversed) {
+      ++progress_.repetition;  // back at the start: one out-and-back repetition done
+      progress_.outward = true;
+      s_extreme_ = s;
+      if (progress_.repetition >= options_.repetitions) progress_.completed = true;
+    }
   }
   if (progress_.completed) {
     progress_.progress = 1.0;

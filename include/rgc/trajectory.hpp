@@ -67,6 +67,10 @@ class ReferenceTrajectory {
 
   double duration() const noexcept;  ///< S [s]
   double length() const noexcept;    ///< arc length of gamma [m]
+  /// Arc length [m] from gamma(0) to gamma(s) (piecewise linear between knots), s clamped to [0, S].
+  double arc_length(double s) const noexcept;
+  /// The s [s] at which the arc length reaches `l` [m] (inverse of arc_length), l clamped.
+  double s_at_arc_length(double l) const noexcept;
   /// gamma(s) and gamma'(s); s is clamped to [0, S]. noexcept, allocation-free.
   void evaluate(double s, Vec3& position, Vec3& velocity) const noexcept;
   /// Eqs. (48)-(49): s* = argmin_s |x - gamma(s)| on the spline itself. Warm-started from
@@ -118,15 +122,29 @@ struct ExerciseProgress {
 };
 
 /// Options of `PassTracker`.
+/// A pass turns when s* comes within `end_tolerance_s` of the end in s, or within `end_tolerance_m`
+/// of it in arc length, whichever is reached first. The arc-length rule matters on a rest-to-rest
+/// curve: its last tenths of a second in s cover only millimetres of path, which a hand with a
+/// personal bias of a centimetre may never reach.
 struct PassOptions {
   int repetitions = 3;              ///< R out-and-back repetitions
   double end_tolerance_s = 0.1;     ///< [s] s* within this of S (or of 0) turns the pass
+  double end_tolerance_m = 0.02;    ///< [m] arc length; used by the trajectory constructor of PassTracker
+  /// A pass also turns where the person turns: once s* has come past this fraction of the path's
+  /// arc length (outward; 1 - it on the way back) and then moved back by more than `reversal_s`.
+  /// A hand with a bias or drift may turn a few centimetres short of the end; without this the
+  /// passes would fall out of step with it. >= 1 switches the rule off.
+  double reversal_fraction = 0.75;
+  double reversal_s = 0.2;          ///< [s] how far s* must move back from its extreme to count as a turn
 };
 
 /// Turns the stream of s* into passes and repetitions (allocation-free).
 class PassTracker {
  public:
-  explicit PassTracker(double duration_s, PassOptions options = {});  ///< \throws ConfigError
+  /// Turns by end_tolerance_s only (no arc length known). \throws ConfigError
+  explicit PassTracker(double duration_s, PassOptions options = {});
+  /// Turns by end_tolerance_s or end_tolerance_m on `trajectory`'s arc length. \throws ConfigError
+  PassTracker(const ReferenceTrajectory& trajectory, PassOptions options);
   void reset() noexcept;
   /// Feed the latest s*; returns the updated progress.
   const ExerciseProgress& update(double s_star) noexcept;
@@ -138,6 +156,11 @@ class PassTracker {
  private:
   double duration_;
   PassOptions options_;
+  double s_turn_out_;   // [s] outward pass turns at s* >= this
+  double s_turn_back_;  // [s] back pass ends at s* <= this
+  double s_reversal_out_;   // [s] outward: a turn by reversal counts once s* has passed this
+  double s_reversal_back_;  // [s] back: once s* has come below this
+  double s_extreme_ = 0.0;  // [s] furthest s* of the current pass
   ExerciseProgress progress_;
 };
 

@@ -11,7 +11,7 @@ The file format is the "Controller parameter file" contract of the project (docs
     [allocation]   cost_law = "paper" | "affine", c_p_coefficients, c_v_coefficients, degenerate_sum
     [rollout]      enabled, horizon_s, samples, every_k_ticks, dynamics, allocation_factor, ...
     [baseline]     allocation = "variable_admittance" | "fixed", k, fixed_A_p, held_P_hat, held_V_hat
-    [passes]       repetitions, end_tolerance_s
+    [passes]       repetitions, end_tolerance_s, end_tolerance_m, reversal_fraction, reversal_s
     [identification]   # informational (written by `rgc-study identify`): accepted and ignored
 
 Every key not listed raises :class:`rgc.ConfigError` naming it; so do values of the wrong type or
@@ -185,7 +185,9 @@ _SIMPLE: dict[str, dict[str, tuple[str, Callable[[str, Any], Any]]]] = {
         "held_P_hat": ("held_P_hat", _float),
         "held_V_hat": ("held_V_hat", _float),
     },
-    "passes": {"repetitions": ("repetitions", _int), "end_tolerance_s": ("end_tolerance_s", _float)},
+    "passes": {"repetitions": ("repetitions", _int), "end_tolerance_s": ("end_tolerance_s", _float),
+               "end_tolerance_m": ("end_tolerance_m", _float),
+               "reversal_fraction": ("reversal_fraction", _float), "reversal_s": ("reversal_s", _float)},
 }
 
 _GAIN_KEYS = ("K_p", "B_p", "K_v", "B_v")
@@ -377,5 +379,7 @@ def dump_controller_params(p) -> dict:
     out["baseline"] = {"allocation": _reverse(BASELINE_ALLOCATION, b.allocation), "k": float(b.k),
                        "fixed_A_p": float(b.fixed_A_p), "held_P_hat": float(b.held_P_hat),
                        "held_V_hat": float(b.held_V_hat)}
-    out["passes"] = {"repetitions": int(p.passes.repetitions), "end_tolerance_s": float(p.passes.end_tolerance_s)}
+    out["passes"] = {"repetitions": int(p.passes.repetitions), "end_tolerance_s": float(p.passes.end_tolerance_s),
+                     "end_tolerance_m": float(p.passes.end_tolerance_m),
+                     "reversal_fraction": float(p.passes.reversal_fraction), "reversal_s": float(p.passes.reversal_s)}
     return out

@@ -19,6 +19,8 @@ search as the C++ rollout (docs/controller.md).
 """
 from __future__ import annotations
 
+import copy
+
 import math
 from typing import Any, Callable, Mapping
 
@@ -111,26 +113,53 @@ def local_project(spline: Spline, x, s0: float, window: float, max_iterations: i
 
 
 class PassDirection:
-    """The pass logic (out along gamma, back along it reversed): the direction of xd_ref."""
+    """The pass logic (out along gamma, back along it reversed): the direction of xd_ref.
 
-    def __init__(self, duration: float, repetitions: int, end_tolerance_s: float):
-        self.duration, self.repetitions, self.tol = duration, repetitions, end_tolerance_s
-        self.outward, self.repetition, self.completed = True, 0, False
+    A pass turns at s* within ``end_tolerance_s`` of an end, or within ``end_tolerance_m`` of it in
+    arc length, or where the hand turns (s* past ``reversal_fraction`` of the arc length, then back
+    by more than ``reversal_s``). Arc length from 10-point Gauss-Legendre per segment, linear in s
+    between knots (the definition of ReferenceTrajectory::arc_length).
+    """
+
+    def __init__(self, spline: "Spline", passes: Mapping[str, Any]):
+        self.duration, self.repetitions = spline.duration, int(passes["repetitions"])
+        x, w = np.polynomial.legendre.leggauss(10)
+        cum = [0.0]
+        for k in range(spline.n_seg):
+            a, b = spline.knots[k], spline.knots[k + 1]
+            u = 0.5 * (b - a) * (x + 1.0)
+            c = spline.c[k]
+            v = c[1][None, :] + 2 * c[2][None, :] * u[:, None] + 3 * c[3][None, :] * u[:, None] ** 2
+            cum.append(cum[-1] + 0.5 * (b - a) * float(w @ np.linalg.norm(v, axis=1)))
+        cum = np.array(cum)
+        L = cum[-1]
+        s_at = lambda l: float(np.interp(np.clip(l, 0.0, L), cum, spline.knots))  # noqa: E731
+        tol_s, tol_m = float(passes["end_tolerance_s"]), float(passes.get("end_tolerance_m", 0.0))
+        self.turn_out = min(self.duration - tol_s, s_at(L - tol_m))
+        self.turn_back = max(tol_s, s_at(tol_m))
+        f = float(passes.get("reversal_fraction", 2.0))
+        self.rev_out = s_at(f * L) if f < 1.0 else 2.0 * self.duration
+        self.rev_back = s_at((1.0 - f) * L) if f < 1.0 else -self.duration
+        self.rev_s = float(passes.get("reversal_s", 0.2))
+        self.outward, self.repetition, self.completed, self.extreme = True, 0, False, 0.0
 
     def copy(self) -> "PassDirection":
-        c = PassDirection(self.duration, self.repetitions, self.tol)
-        c.outward, c.repetition, c.completed = self.outward, self.repetition, self.completed
+        c = copy.copy(self)
         return c
 
     def update(self, s: float) -> float:
         if not self.completed:
             s = min(max(s, 0.0), self.duration)
-            if self.outward and s >= self.duration - self.tol:
-                self.outward = False
-            elif not self.outward and s <= self.tol:
-                self.repetition += 1
-                self.outward = True
-                self.completed = self.repetition >= self.repetitions
+            if self.outward:
+                self.extreme = max(self.extreme, s)
+                if s >= self.turn_out or (self.extreme >= self.rev_out and s < self.extreme - self.rev_s):
+                    self.outward, self.extreme = False, s
+            else:
+                self.extreme = min(self.extreme, s)
+                if s <= self.turn_back or (self.extreme <= self.rev_back and s > self.extreme + self.rev_s):
+                    self.repetition += 1
+                    self.outward, self.extreme = True, s
+                    self.completed = self.repetition >= self.repetitions
         return 1.0 if self.outward else -1.0
 
 
@@ -193,7 +222,7 @@ class ControllerOracle:
 
     def reset(self) -> None:
         ps = self.p["passes"]
-        self.passes = PassDirection(self.spline.duration, ps["repetitions"], ps["end_tolerance_s"])
+        self.passes = PassDirection(self.spline, ps)
         self.xd_adm = None
         self.U_p_prev = np.zeros(3)
         self.U_v_prev = np.zeros(3)
