@@ -191,6 +191,15 @@ class GuidanceController {
   /// An output with a rollout buffer of the right size.
   ControllerOutput make_output() const;
 
+  /// Adaptive mode only: replace the compliance estimate by fixed values (the study's ablations:
+  /// an oracle told the learner's true (P, V), or fixed weights from a held belief). The filter
+  /// keeps running (its belief stays in the output), but P_hat, V_hat and so the costs and weights
+  /// come from here. Values are clamped to [0, 1]. \throws InvalidArgument if not finite.
+  void set_estimate_override(double P_hat, double V_hat);
+  /// Back to the filter's estimate.
+  void clear_estimate_override() noexcept { override_estimate_ = false; }
+  bool estimate_overridden() const noexcept { return override_estimate_; }
+
   const ControllerParams& params() const noexcept { return params_; }
   const ReferenceTrajectory& trajectory() const noexcept { return trajectory_; }
   const ComplianceEstimator& estimator() const noexcept { return estimator_; }
@@ -227,6 +236,8 @@ class GuidanceController {
   double port_energy_ = 0.0, reference_energy_ = 0.0, t_ = 0.0;
   std::uint64_t tick_ = 0, ticks_since_rollout_ = 0, last_rollout_stamp_ = 0, generation_ = 0;
   bool started_ = false;
+  bool override_estimate_ = false;
+  double override_P_hat_ = 0.5, override_V_hat_ = 0.5;
 };
 
 /// Eq. (44): S = 1/2 xd' M xd + 1/2 e' K_p e [J].
