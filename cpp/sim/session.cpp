@@ -1,0 +1,218 @@
+#include "rgc/sim/session.hpp"
+
+#include <cmath>
+#include <limits>
+#include <string>
+
+#include "rgc/error.hpp"
+
+namespace rgc::sim {
+
+const std::array<const char*, kTelemetryColumns> kTelemetryColumnNames = {
+    "t", "x_x", "x_y", "x_z", "xd_x", "xd_y",
+    "xd_z", "x_ref_x", "x_ref_y", "x_ref_z", "xd_ref_x", "xd_ref_y",
+    "xd_ref_z", "e_x", "e_y", "e_z", "ed_x", "ed_y",
+    "ed_z", "F_h_x", "F_h_y", "F_h_z", "F_h_true_x", "F_h_true_y",
+    "F_h_true_z", "F_verbal_x", "F_verbal_y", "F_verbal_z", "U_p_x", "U_p_y",
+    "U_p_z", "U_v_x", "U_v_y", "U_v_z", "xd_cmd_x", "xd_cmd_y",
+    "xd_cmd_z", "A_p", "A_v", "c_p", "c_v", "P_hat",
+    "V_hat", "belief_00", "belief_01", "belief_10", "belief_11", "s",
+    "repetition", "outward", "progress", "completed", "S", "port_energy",
+    "reference_energy", "speaking", "safety_status", "safety_limits", "controller_status", "rollout_impulse_x",
+    "rollout_impulse_y", "rollout_impulse_z", "x_intent_x", "x_intent_y", "x_intent_z", "v_sent_x",
+    "v_sent_y", "v_sent_z", "learner_saturated", "ik_scale", "phase"};
+
+void SessionParams::validate() const {
+  auto fail = [](const std::string& field, const std::string& why) {
+    throw ConfigError("session." + field + ": " + why);
+  };
+  if (!(std::isfinite(control_rate_hz) && control_rate_hz > 0.0)) {
+    fail("control_rate_hz", "must be a finite rate > 0 Hz (got " + std::to_string(control_rate_hz) + ")");
+  }
+  if (!(std::isfinite(time_limit_s) && time_limit_s > 0.0)) {
+    fail("time_limit_s", "must be > 0 s (got " + std::to_string(time_limit_s) + ")");
+  }
+  if (telemetry_decimation < 1) fail("telemetry_decimation", "must be >= 1 (got " + std::to_string(telemetry_decimation) + ")");
+  safety.validate();
+  robot.validate();
+  learner_capacity.validate();
+}
+
+TelemetryRows::TelemetryRows(int capacity) : data(capacity < 0 ? 0 : capacity, kTelemetryColumns) { data.setZero(); }
+
+namespace {
+const SessionParams& validated(const SessionParams& p) {
+  p.validate();
+  return p;
+}
+}  // namespace
+
+SimulationSession::SimulationSession(const RobotModel& model, const ControllerParams& controller_params,
+                                     const ReferenceTrajectory& trajectory, const SessionParams& params,
+                                     const Eigen::Ref<const VecX>& q0, const LearnerParams& learner_params, double P,
+                                     double V, const MemoryPath& memory, std::uint64_t learner_seed)
+    : params_(validated(params)),
+      controller_(controller_params, trajectory),
+      out_(controller_.make_output()),
+      safety_(params_.safety),
+      robot_(model, params_.robot, q0),
+      learner_(learner_params, P, V, memory, learner_seed, params_.learner_capacity),
+      raw_(model.n_joints()),
+      filtered_(model.n_joints()),
+      dt_(1.0 / params_.control_rate_hz) {
+  controller_.reset();
+  if (record() != kTelemetryColumns) {  // kTelemetryColumnNames and record() must agree
+    throw Error("SimulationSession: telemetry row layout does not match kTelemetryColumnNames");
+  }
+}
+
+HearStatus SimulationSession::hear(double onset_s, double duration_s, std::string_view text,
+                                   const Eigen::Ref<const Eigen::Matrix<double, Eigen::Dynamic, 3>>& profile_N,
+                                   double dt_s) noexcept {
+  const HearStatus status = learner_.hear(onset_s, duration_s, text, profile_N, dt_s);
+  if (status != HearStatus::Invalid) set_speaking(onset_s, duration_s);
+  return status;
+}
+
+void SimulationSession::set_speaking(double onset_s, double duration_s) noexcept {
+  if (!std::isfinite(onset_s) || !std::isfinite(duration_s) || duration_s < 0.0) return;
+  speak_start_ = onset_s;
+  speak_end_ = onset_s + duration_s;
+}
+
+void SimulationSession::tick() noexcept {
+  if (phase_ != SessionPhase::Running) return;
+  // 1. Measure (Algorithm 1 lines 3-4) through the safety layer.
+  robot_.read_state(raw_);
+  input_status_ = safety_.filter_input(raw_, filtered_);
+  // 2. One cycle of the controller.
+  Measurement m;
+  m.dt = dt_;
+  m.x = filtered_.tcp_position();
+  m.xd = filtered_.tcp_velocity();
+  m.F_h = filtered_.force();
+  m.speaking = speaking();
+  controller_.step(m, out_);
+  // 3. Command through the safety layer (never a non-finite command; Stop once latched).
+  command_status_ = safety_.filter_command(filtered_, out_.xd_cmd, Vec3::Zero(), dt_, command_);
+  robot_.write_command(command_);
+  // 4.-5. The learner answers the motion; its force reaches the arm and its F/T sensor.
+  const LearnerOutput& lo = learner_.step(dt_, robot_.tcp_position(), robot_.tcp_twist().head<3>(), F_true_);
+  F_true_ = lo.F_h;
+  Vec6 wrench = Vec6::Zero();
+  wrench.head<3>() = F_true_;
+  const double t_next = t_ + dt_;  // the reading the next tick sees
+  const bool in_window = t_next >= fault_.start_s && t_next < fault_.end_s;
+  switch (fault_.kind) {
+    case SensorFault::Kind::NonFinite:
+      if (in_window) wrench.head<3>().setConstant(std::numeric_limits<double>::quiet_NaN());
+      break;
+    case SensorFault::Kind::Spike:
+      if (!spike_done_ && t_next >= fault_.start_s) {
+        wrench.head<3>() += fault_.force_N;
+        spike_done_ = true;
+      }
+      break;
+    case SensorFault::Kind::Offset:
+      if (in_window) wrench.head<3>() += fault_.force_N;
+      break;
+    case SensorFault::Kind::Frozen:
+      robot_.set_sensor_frozen(in_window);
+      break;
+    case SensorFault::Kind::None:
+      break;
+  }
+  robot_.set_external_wrench(wrench);  // its F/T reading (a velocity-servoed arm is not moved by it)
+  robot_.step(dt_);
+  // 6. Record, advance time, check the end of the trial.
+  if (safety_.stopped()) {
+    phase_ = SessionPhase::ProtectiveStop;
+  } else if (out_.completed) {
+    phase_ = SessionPhase::Completed;
+  } else if (t_ + dt_ >= params_.time_limit_s - 1e-12) {
+    phase_ = SessionPhase::TimeLimit;
+  }
+  record();
+  t_ += dt_;
+  ++ticks_;
+}
+
+int SimulationSession::record() noexcept {
+  TelemetryRow& r = row_;
+  int i = 0;
+  auto put = [&](double v) { r[static_cast<std::size_t>(i++)] = v; };
+  auto put3 = [&](const Vec3& v) {
+    put(v.x());
+    put(v.y());
+    put(v.z());
+  };
+  const LearnerOutput& lo = learner_.output();
+  put(t_);
+  put3(filtered_.tcp_position());
+  put3(filtered_.tcp_velocity());
+  put3(out_.x_ref);
+  put3(out_.xd_ref);
+  put3(out_.e);
+  put3(out_.ed);
+  put3(filtered_.force());
+  put3(F_true_);
+  put3(lo.F_verbal);
+  put3(out_.U_p);
+  put3(out_.U_v);
+  put3(out_.xd_cmd);
+  put(out_.A_p);
+  put(out_.A_v);
+  put(out_.c_p);
+  put(out_.c_v);
+  put(out_.P_hat);
+  put(out_.V_hat);
+  for (int k = 0; k < 4; ++k) put(out_.belief[k]);
+  put(out_.s);
+  put(out_.repetition);
+  put(out_.outward ? 1.0 : 0.0);
+  put(out_.progress);
+  put(out_.completed ? 1.0 : 0.0);
+  put(out_.S);
+  put(out_.port_energy);
+  put(out_.reference_energy);
+  put(speaking() ? 1.0 : 0.0);
+  put(static_cast<double>(std::max(static_cast<int>(input_status_), static_cast<int>(command_status_))));
+  put(static_cast<double>(safety_.limits()));
+  put(static_cast<double>(out_.status));
+  put3(out_.rollout_impulse);
+  put3(lo.x_intent);
+  put3(command_.twist_base.head<3>());
+  put(lo.saturated ? 1.0 : 0.0);
+  put(robot_.ik_scale());
+  put(static_cast<double>(phase_));
+  return i;
+}
+
+int SimulationSession::advance(int n, TelemetryRows& rows) noexcept {
+  int run = 0;
+  const auto k = static_cast<std::uint64_t>(params_.telemetry_decimation);
+  while (run < n && phase_ == SessionPhase::Running) {
+    const std::uint64_t tick = ticks_;
+    this->tick();
+    ++run;
+    // Every k-th tick, and always the last one of the trial.
+    if ((tick % k == 0 || phase_ != SessionPhase::Running) && rows.count < rows.capacity()) {
+      Eigen::Map<Eigen::Matrix<double, 1, kTelemetryColumns>>(rows.data.row(rows.count).data()) =
+          Eigen::Map<const Eigen::Matrix<double, 1, kTelemetryColumns>>(row_.data());
+      ++rows.count;
+    }
+  }
+  return run;
+}
+
+const char* to_string(SessionPhase phase) noexcept {
+  switch (phase) {
+    case SessionPhase::Running: return "running";
+    case SessionPhase::Completed: return "completed";
+    case SessionPhase::TimeLimit: return "time_limit";
+    case SessionPhase::ProtectiveStop: return "protective_stop";
+  }
+  return "unknown";
+}
+
+}  // namespace rgc::sim

@@ -1,0 +1,144 @@
+#pragma once
+/// \file sim/session.hpp
+/// One simulated trial: the controller, the safety layer, the simulated arm and the simulated
+/// learner, stepped together one control tick at a time (docs/simulation.md).
+///
+/// `tick()` is the same work whether it is called as fast as possible (the fast deterministic mode,
+/// `advance`) or from the real-time loop thread (`SessionTask`): noexcept, allocation-free, no
+/// clocks, no I/O. What the learner hears comes in through `hear` between ticks (Python's speech
+/// policy decides at ~10 Hz between chunks of ticks).
+///
+/// Order within a tick (time t, step dt = 1 / control_rate_hz):
+///  1. robot.read_state -> safety.filter_input            (the F/T reading: learner force + bias + noise)
+///  2. controller.step(Measurement{dt, x, xd, F_h, speaking})   (Algorithm 1 lines 3-25, 27)
+///  3. safety.filter_command(xd_cmd, w = 0) -> robot.write_command (speedL; the arm holds the
+///     tool orientation itself, SimulatedUR5Params::orientation_hold_gain)
+///  4. learner.step(dt, x, xd, F_h of the previous tick) -> its force on the TCP
+///  5. robot.set_external_wrench(learner force); robot.step(dt)
+///  6. record the tick (every `telemetry_decimation`-th one), t += dt, check the end of the trial
+#include <array>
+#include <cstdint>
+#include <string_view>
+
+#include "rgc/controller.hpp"
+#include "rgc/safety.hpp"
+#include "rgc/sim/learner.hpp"
+#include "rgc/sim/robot.hpp"
+
+namespace rgc::sim {
+
+/// Parameters of a simulated trial besides the controller's and the learner's.
+struct SessionParams {
+  double control_rate_hz = 500.0;  ///< [Hz] control rate (UR e-Series: 500; CB3: 125)
+  double time_limit_s = 120.0;     ///< [s] the trial ends here if the exercise is not completed
+  int telemetry_decimation = 1;    ///< record every k-th tick (>= 1)
+  SafetyParams safety;
+  SimulatedUR5Params robot;
+  LearnerCapacity learner_capacity;
+  /// \throws ConfigError naming the field ("session.control_rate_hz: ...").
+  void validate() const;
+};
+
+/// A sensor fault injected into the simulated F/T reading, for testing the safety layer.
+struct SensorFault {
+  enum class Kind : std::uint8_t {
+    None = 0,
+    NonFinite = 1,  ///< the force reads NaN over [start, end)
+    Spike = 2,      ///< `force_N` added to the reading on the first tick at or after `start`
+    Offset = 3,     ///< `force_N` added to the reading over [start, end) (e.g. an over-force)
+    Frozen = 4,     ///< the sensor stops updating over [start, end) (same sample, same sequence)
+  };
+  Kind kind = Kind::None;
+  double start_s = 0.0;        ///< [s]
+  double end_s = 0.0;          ///< [s]
+  Vec3 force_N = Vec3::Zero(); ///< [N] base frame
+};
+
+/// How far the trial is.
+enum class SessionPhase : std::uint8_t {
+  Running = 0,
+  Completed = 1,       ///< all repetitions done (the controller's pass tracker)
+  TimeLimit = 2,       ///< time_limit_s reached first (recorded as not completed)
+  ProtectiveStop = 3,  ///< the safety layer latched a protective stop (see SimulationSession::safety())
+};
+
+/// Telemetry columns, in row order. Vectors are flattened as name_x, name_y, name_z.
+/// F_h_* is the force the controller used (F/T reading after the safety layer); F_h_true_* the
+/// learner's actual force on the TCP; F_verbal_* the part of it that acts on what it heard.
+constexpr int kTelemetryColumns = 71;
+extern const std::array<const char*, kTelemetryColumns> kTelemetryColumnNames;
+using TelemetryRow = std::array<double, kTelemetryColumns>;
+
+/// Preallocated rows for `advance` (capacity fixed at construction).
+struct TelemetryRows {
+  explicit TelemetryRows(int capacity = 0);
+  Eigen::Matrix<double, Eigen::Dynamic, kTelemetryColumns, Eigen::RowMajor> data;
+  int count = 0;  ///< rows written so far
+  int capacity() const noexcept { return static_cast<int>(data.rows()); }
+};
+
+class SimulationSession {
+ public:
+  /// \param q0 [rad] start joint angles of the arm (its TCP should sit at the start of the path)
+  /// \param P, V the regime the learner exhibits (the controller is not told)
+  /// \throws ConfigError / InvalidArgument naming the field.
+  SimulationSession(const RobotModel& model, const ControllerParams& controller_params,
+                    const ReferenceTrajectory& trajectory, const SessionParams& params,
+                    const Eigen::Ref<const VecX>& q0, const LearnerParams& learner_params, double P, double V,
+                    const MemoryPath& memory, std::uint64_t learner_seed);
+
+  /// One control tick (see the file comment). No-op once the trial has ended. noexcept,
+  /// allocation-free.
+  void tick() noexcept;
+  /// Up to `n` ticks, stopping early when the trial ends; appends every decimation-th tick to
+  /// `rows` while it has room. Returns the number of ticks run. noexcept, allocation-free.
+  int advance(int n, TelemetryRows& rows) noexcept;
+
+  /// The learner hears an utterance (see SimulatedLearner::hear); the robot counts as speaking over
+  /// [onset, onset + duration) (the controller's `speaking` input).
+  HearStatus hear(double onset_s, double duration_s, std::string_view text,
+                  const Eigen::Ref<const Eigen::Matrix<double, Eigen::Dynamic, 3>>& profile_N, double dt_s) noexcept;
+  /// Inject a sensor fault (replaces any previous one). The learner's true force is unaffected.
+  void set_sensor_fault(const SensorFault& fault) noexcept { fault_ = fault; spike_done_ = false; }
+  /// The robot speaks without the learner being addressed (e.g. a phrase it cannot act on).
+  void set_speaking(double onset_s, double duration_s) noexcept;
+
+  double t() const noexcept { return t_; }  ///< [s] time of the next tick
+  double dt() const noexcept { return dt_; }
+  std::uint64_t ticks() const noexcept { return ticks_; }
+  SessionPhase phase() const noexcept { return phase_; }
+  bool ended() const noexcept { return phase_ != SessionPhase::Running; }
+  bool speaking() const noexcept { return t_ >= speak_start_ && t_ < speak_end_; }
+  const ControllerOutput& output() const noexcept { return out_; }  ///< the last tick's controller output
+  const TelemetryRow& last_row() const noexcept { return row_; }
+  GuidanceController& controller() noexcept { return controller_; }
+  SafetyLayer& safety() noexcept { return safety_; }
+  SimulatedUR5& robot() noexcept { return robot_; }
+  SimulatedLearner& learner() noexcept { return learner_; }
+  const SessionParams& params() const noexcept { return params_; }
+
+ private:
+  int record() noexcept;  // fills row_, returns the number of columns written
+
+  SessionParams params_;
+  GuidanceController controller_;
+  ControllerOutput out_;
+  SafetyLayer safety_;
+  SimulatedUR5 robot_;
+  SimulatedLearner learner_;
+  RobotState raw_, filtered_;
+  RobotCommand command_;
+  Vec3 F_true_ = Vec3::Zero();  // the learner's force during the previous tick [N]
+  SafetyStatus input_status_ = SafetyStatus::Ok, command_status_ = SafetyStatus::Ok;
+  TelemetryRow row_{};
+  double dt_, t_ = 0.0;
+  double speak_start_ = 0.0, speak_end_ = 0.0;
+  std::uint64_t ticks_ = 0;
+  SensorFault fault_;
+  bool spike_done_ = false;
+  SessionPhase phase_ = SessionPhase::Running;
+};
+
+const char* to_string(SessionPhase phase) noexcept;
+
+}  // namespace rgc::sim

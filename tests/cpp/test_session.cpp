@@ -1,0 +1,177 @@
+// SimulationSession: the whole tick (controller + safety + simulated arm + learner) on the real
+// reference path; pass turning on a rest-to-rest curve.
+#include <cmath>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "rgc/kinematics.hpp"
+#include "rgc/sim/session.hpp"
+#include "rgc/trajectory.hpp"
+#include "support/malloc_counter.hpp"
+
+namespace {
+
+using rgc::Vec3;
+using rgc::VecX;
+
+struct Fixture {
+  rgc::RobotModel model = rgc::RobotModel::from_urdf_file(std::string(RGC_SOURCE_URDF_DIR) + "/ur5e.urdf");
+  VecX q0 = (VecX(6) << -0.964, -1.874, -2.216, -0.623, 1.571, 0.607).finished();
+  rgc::ReferenceTrajectory reference;
+  rgc::MemoryPath memory;
+
+  Fixture() : reference(make_reference()) {
+    const int K = 300;
+    memory.t_s.resize(K);
+    memory.position_m.resize(K, 3);
+    for (int k = 0; k < K; ++k) {
+      const double s = reference.duration() * k / (K - 1);
+      Vec3 p, v;
+      reference.evaluate(s, p, v);
+      memory.t_s[static_cast<std::size_t>(k)] = s;
+      memory.position_m.row(k) = p.transpose();
+    }
+    memory.repetitions = 2;
+  }
+  rgc::ReferenceTrajectory make_reference() const {
+    rgc::KinematicsWorkspace ws(model);
+    rgc::Mat4 T;
+    ws.fk_into(q0, T);
+    return rgc::ReferenceTrajectory::from_csv(std::string(RGC_SHARED_DIR) + "/data/reference_path.csv",
+                                              Vec3(T.block<3, 1>(0, 3)));
+  }
+  rgc::sim::SimulationSession make(rgc::ControlMode mode, double P, double V, std::uint64_t seed = 1) const {
+    rgc::ControllerParams cp;
+    cp.mode = mode;
+    cp.passes.repetitions = 2;
+    rgc::sim::SessionParams sp;
+    sp.time_limit_s = 40.0;
+    sp.robot.seed = seed;
+    return rgc::sim::SimulationSession(model, cp, reference, sp, q0, rgc::LearnerParams{}, P, V, memory, seed);
+  }
+};
+
+TEST(Session, CompletesTheExerciseAndRecordsEveryColumn) {
+  Fixture f;
+  auto s = f.make(rgc::ControlMode::PhysicalOnly, 1.0, 1.0);
+  rgc::sim::TelemetryRows rows(30000);
+  s.advance(30000, rows);
+  EXPECT_EQ(s.phase(), rgc::sim::SessionPhase::Completed);
+  EXPECT_EQ(s.output().repetition, 2);
+  ASSERT_GT(rows.count, 1000);
+  // Every recorded value is finite and time increases by dt.
+  EXPECT_TRUE(rows.data.topRows(rows.count).allFinite());
+  for (int i = 1; i < rows.count; ++i) EXPECT_NEAR(rows.data(i, 0) - rows.data(i - 1, 0), s.dt(), 1e-12);
+  EXPECT_STREQ(rgc::sim::kTelemetryColumnNames[0], "t");
+  EXPECT_STREQ(rgc::sim::kTelemetryColumnNames[rgc::sim::kTelemetryColumns - 1], "phase");
+}
+
+TEST(Session, SameSeedSameTrial) {
+  Fixture f;
+  auto a = f.make(rgc::ControlMode::Adaptive, 0.0, 1.0, 7);
+  auto b = f.make(rgc::ControlMode::Adaptive, 0.0, 1.0, 7);
+  auto c = f.make(rgc::ControlMode::Adaptive, 0.0, 1.0, 8);
+  rgc::sim::TelemetryRows ra(6000), rb(6000), rc(6000);
+  a.advance(5000, ra);
+  b.advance(5000, rb);
+  c.advance(5000, rc);
+  EXPECT_TRUE(ra.data == rb.data);
+  EXPECT_FALSE(ra.data == rc.data);
+}
+
+TEST(Session, TickAllocatesNothing) {
+  Fixture f;
+  for (auto mode : {rgc::ControlMode::Adaptive, rgc::ControlMode::Baseline, rgc::ControlMode::PhysicalOnly,
+                    rgc::ControlMode::VerbalOnly}) {
+    auto s = f.make(mode, 1.0, 0.0);
+    rgc::sim::TelemetryRows rows(2000);
+    s.advance(10, rows);  // warm-up
+    Eigen::Matrix<double, Eigen::Dynamic, 3> profile = Eigen::Matrix<double, Eigen::Dynamic, 3>::Constant(100, 3, 0.5);
+    rgc::test::MallocCounter count;
+    s.hear(0.05, 0.8, "push gently to the right", profile, 0.01);
+    s.advance(1500, rows);
+    EXPECT_EQ(count.allocations(), 0u) << "mode " << static_cast<int>(mode);
+  }
+}
+
+TEST(Session, NonFiniteForceStopsWithinThreeTicksAndNeverSendsNaN) {
+  Fixture f;
+  auto s = f.make(rgc::ControlMode::Baseline, 0.0, 0.0);
+  rgc::sim::SensorFault fault;
+  fault.kind = rgc::sim::SensorFault::Kind::NonFinite;
+  fault.start_s = 1.0;
+  fault.end_s = 2.0;
+  s.set_sensor_fault(fault);
+  rgc::sim::TelemetryRows rows(3000);
+  s.advance(3000, rows);
+  EXPECT_EQ(s.phase(), rgc::sim::SessionPhase::ProtectiveStop);
+  EXPECT_EQ(s.safety().fault(), rgc::SafetyFault::NonFiniteForce);
+  EXPECT_NEAR(s.t(), 1.0 + 3 * s.dt(), 2 * s.dt());  // two held samples, then the stop
+  EXPECT_TRUE(rows.data.topRows(rows.count).allFinite());
+  EXPECT_EQ(s.robot().rejected_commands(), 0u);  // nothing non-finite ever reached the arm
+}
+
+TEST(Session, SpeakingWindowFollowsHear) {
+  Fixture f;
+  auto s = f.make(rgc::ControlMode::VerbalOnly, 1.0, 1.0);
+  Eigen::Matrix<double, Eigen::Dynamic, 3> profile = Eigen::Matrix<double, Eigen::Dynamic, 3>::Zero(50, 3);
+  EXPECT_EQ(s.hear(0.2, 0.5, "keep going", profile, 0.01), rgc::HearStatus::Accepted);
+  rgc::sim::TelemetryRows rows(1000);
+  s.advance(500, rows);
+  int speaking_col = -1;
+  for (int c = 0; c < rgc::sim::kTelemetryColumns; ++c) {
+    if (std::string(rgc::sim::kTelemetryColumnNames[static_cast<std::size_t>(c)]) == "speaking") speaking_col = c;
+  }
+  ASSERT_GE(speaking_col, 0);
+  for (int i = 0; i < rows.count; ++i) {
+    const double t = rows.data(i, 0);
+    EXPECT_EQ(rows.data(i, speaking_col) > 0.5, t >= 0.2 && t < 0.7) << "t = " << t;
+  }
+}
+
+TEST(Passes, ArcLengthToleranceTurnsShortOfTheFlatEnd) {
+  Fixture f;
+  rgc::PassOptions o;
+  o.repetitions = 1;
+  o.end_tolerance_m = 0.02;
+  o.reversal_fraction = 1.0;  // off: only the end tolerances
+  rgc::PassTracker by_time(f.reference.duration(), o);
+  rgc::PassTracker by_arc(f.reference, o);
+  // The s at which 2 cm of path remain; the time rule alone does not turn there.
+  const double s_turn = f.reference.s_at_arc_length(f.reference.length() - 0.02);
+  EXPECT_NEAR(f.reference.arc_length(s_turn), f.reference.length() - 0.02, 1e-9);
+  EXPECT_LT(s_turn, f.reference.duration() - o.end_tolerance_s);
+  by_time.update(s_turn + 1e-6);
+  by_arc.update(s_turn + 1e-6);
+  EXPECT_TRUE(by_time.progress().outward);
+  EXPECT_FALSE(by_arc.progress().outward);
+}
+
+TEST(Passes, AHandThatTurnsShortTurnsThePass) {
+  Fixture f;
+  rgc::PassOptions o;
+  o.repetitions = 1;
+  rgc::PassTracker p(f.reference, o);
+  const double S = f.reference.duration();
+  // Out to 85 % of the way, not within the end tolerance, then back: the pass turns on the way back.
+  for (double s = 0.0; s <= 0.85 * S; s += 0.01) p.update(s);
+  EXPECT_TRUE(p.progress().outward);
+  p.update(0.85 * S - 0.1);  // moved back less than reversal_s: still outward (noise)
+  EXPECT_TRUE(p.progress().outward);
+  p.update(0.85 * S - 0.25);
+  EXPECT_FALSE(p.progress().outward);
+  // Back to 20 % of the way and out again: the repetition counts.
+  for (double s = 0.85 * S - 0.25; s >= 0.2 * S; s -= 0.01) p.update(s);
+  EXPECT_EQ(p.progress().repetition, 0);
+  p.update(0.2 * S + 0.25);
+  EXPECT_EQ(p.progress().repetition, 1);
+  EXPECT_TRUE(p.progress().completed);
+  // A turn in the middle of the path is not a turn.
+  rgc::PassTracker q(f.reference, o);
+  for (double s = 0.0; s <= 0.4 * S; s += 0.01) q.update(s);
+  q.update(0.1 * S);
+  EXPECT_TRUE(q.progress().outward);
+}
+
+}  // namespace
