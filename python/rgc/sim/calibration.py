@@ -1,0 +1,80 @@
+"""Fit the compliance filter's observation model on simulated annotated trials (paper App. A.5).
+
+The paper fits its Gaussians P(z | X = (P, V)) (Eq. 64) to annotated observational data: trials of
+combined guidance in which the patient reported their compliance. rgc's simulated study does the
+same with its own population: *calibration participants* (drawn with their own seed, never the
+study's participants) do combined-guidance trials in the baseline condition (no estimator in the
+loop) in every regime; each trial's regime is its annotation; z is built from the recorded errors
+at the filter's rate; Eq. (64) gives mean and covariance per state (rgc.identify.fits). The
+transition model (Tables 3-5) is kept.
+
+Without this step the filter would judge the simulated learners by the therapist's patient: the
+paper's error scale (centimetres) is several times the simulated learners', so every learner would
+look compliant. docs/simulation.md, "Estimator calibration".
+"""
+from __future__ import annotations
+
+import copy
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+import rgc
+
+from .population import sample_participants
+
+REGIMES = ((0, 0), (0, 1), (1, 0), (1, 1))
+
+
+def calibrate_estimator(config: Mapping[str, Any] | None = None, participants: int = 4, seed: int = 1_000_003,
+                        population: Mapping[str, Any] | None = None, features: str = "error_vector",
+                        condition: str = "baseline", rate_hz: float = 100.0,
+                        progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
+    """Observation model fitted on simulated annotated trials.
+
+    ``config`` is a run_trial config (its ``learner`` section is replaced by each calibration
+    participant). Returns the ``[estimator]`` entries ``features``, ``mean`` (4 x d, rgc state order)
+    and ``covariance`` (4 x d x d), plus ``calibration`` (what was fitted on: participants, seed,
+    samples per state, log-likelihoods).
+    """
+    from rgc.identify.fits import features_of, fit_observations
+
+    from .trial import run_trial
+
+    if participants < 1:
+        raise rgc.ConfigError(f"calibration.participants: must be >= 1, got {participants}")
+    if features not in ("error_vector", "log_norms"):
+        raise rgc.ConfigError(f"calibration.features: must be error_vector or log_norms, got {features!r}")
+    people = sample_participants(int(participants), int(seed), dict(population) if population else None)
+    zs, labels = [], []
+    total, done = len(people) * len(REGIMES), 0
+    for person in people:
+        for P, V in REGIMES:
+            cfg = copy.deepcopy(dict(config or {}))
+            cfg["learner"] = person
+            cfg.pop("ablation", None)
+            r = run_trial(condition, P, V, seed=int(seed) + 7919 * done, config=cfg)
+            tel = r.telemetry
+            # The filter's view: samples at its rate (telemetry rows are every decimation-th tick).
+            step = max(1, int(round((1.0 / rate_hz) / max(np.median(np.diff(tel["t"].to_numpy())), 1e-9))))
+            tel = tel.iloc[::step]
+            e = tel[["e_x", "e_y", "e_z"]].to_numpy()
+            ed = tel[["ed_x", "ed_y", "ed_z"]].to_numpy()
+            F_h = tel[["F_h_x", "F_h_y", "F_h_z"]].to_numpy()
+            U_v = tel[["U_v_x", "U_v_y", "U_v_z"]].to_numpy()
+            zs.append(features_of(features, e, ed, F_h, U_v))
+            labels.append(np.full(len(tel), 2 * P + V))
+            done += 1
+            if progress is not None:
+                progress(done, total)
+    fit = fit_observations(features, np.concatenate(zs), np.concatenate(labels))
+    return {
+        "features": features,
+        "mean": fit.mean.tolist(),
+        "covariance": fit.covariance.tolist(),
+        "calibration": {
+            "participants": int(participants), "seed": int(seed), "condition": condition,
+            "samples_per_state": [int(c) for c in fit.counts],
+            "log_likelihood": [float(v) for v in fit.log_likelihood],
+        },
+    }

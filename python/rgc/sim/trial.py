@@ -1,0 +1,384 @@
+"""One simulated trial: ``rgc.sim.run_trial``.
+
+The C++ :class:`rgc.SimulationSession` steps controller, safety layer, simulated arm and simulated
+learner together, as fast as possible and deterministically (docs/simulation.md). Python advances
+it in chunks of ``sim.chunk_s`` (0.1 s: the speech policy's 10 Hz) and, between chunks, lets the
+speech policy decide on the latest verbal rollout and compliance estimate; a chosen utterance is
+spoken (its real duration from espeak-ng, cached per text), logged, and heard by the learner
+through its own phrase-to-force reading (:func:`rgc.sim.listen`).
+
+Conditions (paper Sec. 2.2; docs/simulation.md):
+
+================  ======================  ===============================================
+condition         controller mode         speech
+================  ======================  ===============================================
+verbal_only       VerbalOnly (U_p = 0)    fixed policy (constant rate)
+physical_only     PhysicalOnly            none
+baseline          Baseline                fixed policy (constant rate)
+adaptive          Adaptive                adaptive policy (P_hat, V_hat)
+adaptive_oracle   Adaptive, estimate := (P, V) of the trial            adaptive policy
+adaptive_fixed    Adaptive, estimate := ablation P_hat, V_hat (0.5)    adaptive policy
+================  ======================  ===============================================
+"""
+from __future__ import annotations
+
+import copy
+import functools
+import math
+import os
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+import rgc
+from rgc import _core
+
+from .exercise import demonstration
+from .learner import listen, make_reader
+from .population import learner_params, sample_participants, trial_seeds
+from .telemetry import TrialWriter, write_trial_info
+
+CONDITIONS = ("verbal_only", "physical_only", "baseline", "adaptive", "adaptive_oracle", "adaptive_fixed")
+_MODES = {
+    "verbal_only": "verbal_only", "physical_only": "physical_only", "baseline": "baseline",
+    "adaptive": "adaptive", "adaptive_oracle": "adaptive", "adaptive_fixed": "adaptive",
+}
+_POLICY = {
+    "verbal_only": "fixed", "physical_only": None, "baseline": "fixed",
+    "adaptive": "adaptive", "adaptive_oracle": "adaptive", "adaptive_fixed": "adaptive",
+}
+
+#: ``[sim]`` keys and defaults (docs/simulation.md says why each value).
+SIM_DEFAULTS: dict[str, Any] = {
+    "robot": "ur5e",                   # ur5e | ur5
+    "control_rate_hz": 500.0,          # [Hz] UR e-Series rate
+    "q0": [-0.964, -1.874, -2.216, -0.623, 1.571, 0.607],  # [rad] tool0 at (0.15, -0.45, 0.15) m, pointing down
+    "reference": "builtin",            # builtin (rgc.sim.exercise) | path of a recorded CSV (p_x, p_y, p_z)
+    "reference_seed": 0,               # seed of the built-in demonstration
+    "chunk_s": 0.1,                    # [s] simulated time between speech decisions
+    "memory_rate_hz": 100.0,           # [Hz] samples of the path the learner remembers
+    "reading_dt_s": 0.01,              # [s] sample step of the learner's reading of an utterance
+    "speech_engine": "auto",           # auto | espeak-ng | offline (duration estimated from the words)
+    "wpm": 175.0,                      # [words/min] speaking speed
+    "flush_interval_s": 0.5,           # [s] telemetry files flushed at least this often
+    "realtime": False,                 # pace the trial at wall-clock speed (for demos and crash tests)
+    "safety": {},                      # rgc.SafetyParams fields
+    "robot_sim": {},                   # rgc.SimulatedUR5Params fields
+    "sensor_fault": {},                # fault injection: kind (NonFinite|Spike|Offset|Frozen), start_s, end_s, force_N
+}
+TRIAL_DEFAULTS: dict[str, Any] = {
+    "repetitions": 2, "time_limit_s": 45.0, "telemetry_decimation": 5,
+    "participant": 0, "trial": 0, "session_position": 0,
+}
+CONFIG_SECTIONS = ("controller", "learner", "speech", "language", "sim", "trial", "ablation")
+
+
+@dataclass
+class TrialResult:
+    """What :func:`run_trial` returns."""
+
+    telemetry: Any                      # pandas.DataFrame, one row per recorded tick
+    events: list[dict] = field(default_factory=list)
+    completed: bool = False             # all repetitions done within the time limit
+    duration: float = 0.0               # [s] simulated time of the trial
+    phase: str = "running"              # completed | time_limit | protective_stop
+    info: dict = field(default_factory=dict)  # what trial.json holds
+    folder: Path | None = None
+
+
+def _merge(defaults: Mapping[str, Any], given: Mapping[str, Any] | None, section: str) -> dict:
+    out = copy.deepcopy(dict(defaults))
+    for key, value in (given or {}).items():
+        if key not in defaults:
+            raise rgc.ConfigError(f"{section}.{key}: unknown key (known: {', '.join(sorted(defaults))})")
+        out[key] = value
+    return out
+
+
+def _set_fields(obj: Any, values: Mapping[str, Any], section: str) -> Any:
+    for key, value in values.items():
+        if key.startswith("_") or not hasattr(obj, key):
+            raise rgc.ConfigError(f"{section}.{key}: unknown key")
+        try:
+            current = getattr(obj, key)
+            if isinstance(current, np.ndarray):
+                value = np.asarray(value, dtype=float).reshape(current.shape)
+            setattr(obj, key, value)
+        except (TypeError, ValueError) as exc:
+            raise rgc.ConfigError(f"{section}.{key} = {value!r}: {exc}") from None
+    return obj
+
+
+@functools.lru_cache(maxsize=8)
+def _robot_model(name: str) -> _core.RobotModel:
+    if name not in ("ur5", "ur5e"):
+        raise rgc.ConfigError(f"sim.robot: must be ur5 or ur5e, got {name!r}")
+    return getattr(_core.RobotModel, name)()
+
+
+@functools.lru_cache(maxsize=8)
+def _reference(source: str, seed: int, start: tuple[float, float, float]) -> _core.ReferenceTrajectory:
+    if source == "builtin":
+        t, x = demonstration(seed, start=start)
+        return _core.ReferenceTrajectory.from_cycles(t, x)
+    if not Path(source).is_file():
+        raise rgc.ConfigError(f"sim.reference: no such file {source!r} (use 'builtin' or a CSV path)")
+    return _core.ReferenceTrajectory.from_csv(source, np.asarray(start))
+
+
+@functools.lru_cache(maxsize=1)
+def _force_to_language():
+    from rgc.language import ForceToLanguage
+
+    return ForceToLanguage.default()
+
+
+class _SpeechClock:
+    """Real spoken durations, cached per (text, wpm): espeak-ng renders each phrase once."""
+
+    def __init__(self, engine: str, wpm: float) -> None:
+        from rgc.language import espeak_available, estimate_duration, speak_to_wav
+
+        if engine not in ("auto", "espeak-ng", "offline"):
+            raise rgc.ConfigError(f"sim.speech_engine: must be auto, espeak-ng or offline, got {engine!r}")
+        if engine == "auto":
+            engine = "espeak-ng" if espeak_available() else "offline"
+        self.engine, self.wpm = engine, float(wpm)
+        self._estimate, self._speak = estimate_duration, speak_to_wav
+        self._cache: dict[str, float] = {}
+        self._tmp = tempfile.mkdtemp(prefix="rgc-speech-") if engine == "espeak-ng" else None
+
+    def seconds(self, text: str) -> float:
+        if text not in self._cache:
+            if self.engine == "offline":
+                self._cache[text] = self._estimate(text, self.wpm)
+            else:
+                path = os.path.join(self._tmp, "u.wav")
+                self._cache[text] = float(self._speak(text, path, wpm=self.wpm, engine="espeak-ng").seconds)
+        return self._cache[text]
+
+
+@functools.lru_cache(maxsize=4)
+def _speech_clock(engine: str, wpm: float) -> _SpeechClock:
+    return _SpeechClock(engine, wpm)
+
+
+def _sensor_fault(d: Mapping[str, Any]) -> _core.SensorFault:
+    f = _core.SensorFault()
+    for key, value in d.items():
+        if key == "kind":
+            kinds = {k: v for k, v in _core.SensorFaultKind.__members__.items()}
+            if value not in kinds:
+                raise rgc.ConfigError(f"sim.sensor_fault.kind: must be one of {', '.join(kinds)}, got {value!r}")
+            f.kind = kinds[value]
+        elif key in ("start_s", "end_s"):
+            setattr(f, key, float(value))
+        elif key == "force_N":
+            f.force_N = np.asarray(value, dtype=float).reshape(3)
+        else:
+            raise rgc.ConfigError(f"sim.sensor_fault.{key}: unknown key (kind, start_s, end_s, force_N)")
+    return f
+
+
+def resolve_trial_config(config: Mapping[str, Any] | None) -> dict[str, Any]:
+    """Defaults filled in and every section checked (unknown keys -> rgc.ConfigError)."""
+    config = dict(config or {})
+    for key in config:
+        if key not in CONFIG_SECTIONS:
+            raise rgc.ConfigError(f"{key}: unknown section (known: {', '.join(CONFIG_SECTIONS)})")
+    out = {
+        "controller": dict(config.get("controller") or {}),
+        "learner": dict(config.get("learner") or {}),
+        "speech": dict(config.get("speech") or {}),
+        "language": dict(config.get("language") or {}),
+        "sim": _merge(SIM_DEFAULTS, config.get("sim"), "sim"),
+        "trial": _merge(TRIAL_DEFAULTS, config.get("trial"), "trial"),
+    }
+    if "mode" in out["controller"]:
+        raise rgc.ConfigError("controller.mode: set by the trial's condition, not in the config")
+    if out["language"]:
+        raise rgc.ConfigError(f"language.{next(iter(out['language']))}: unknown key (the language section takes none yet)")
+    if "ablation" in config:
+        out["ablation"] = dict(config["ablation"])
+    return out
+
+
+def run_trial(condition: str, P: float, V: float, seed: int = 0, out: str | os.PathLike | None = None,
+              config: Mapping[str, Any] | None = None,
+              progress: Callable[[float, float], None] | None = None) -> TrialResult:
+    """Run one simulated trial.
+
+    ``condition`` is one of :data:`CONDITIONS`; (P, V) the regime the learner exhibits (0/1; the
+    controller is not told); ``seed`` seeds the trial's randomness (the learner's noise and reading,
+    the sensor noise). ``config`` has the sections of :data:`CONFIG_SECTIONS` (see docs/study.md);
+    ``learner`` is one participant's parameter dict from :func:`rgc.sim.sample_participants` (the
+    population's first participant for ``seed`` when empty). With ``out`` the trial folder is written
+    as it runs (telemetry.arrows, events.jsonl, then trial.json). ``progress(t, time_limit)`` is
+    called after each chunk.
+    """
+    import pandas as pd
+
+    if condition not in CONDITIONS:
+        raise rgc.ConfigError(f"condition: must be one of {', '.join(CONDITIONS)}, got {condition!r}")
+    for name, value in (("P", P), ("V", V)):
+        if not (isinstance(value, (int, float, np.integer, np.floating)) and 0.0 <= float(value) <= 1.0):
+            raise rgc.ConfigError(f"{name}: must be a number in [0, 1], got {value!r}")
+    cfg = resolve_trial_config(config)
+    sim, trial = cfg["sim"], cfg["trial"]
+    wall0 = time.perf_counter()
+
+    # The arm, its start pose and the exercise placed there.
+    model = _robot_model(sim["robot"])
+    q0 = np.asarray(sim["q0"], dtype=float)
+    start = tuple(float(v) for v in model.fk(q0)[:3, 3])
+    reference = _reference(str(sim["reference"]), int(sim["reference_seed"]), start)
+
+    # The controller for this condition.
+    from rgc.config import load_controller_params
+
+    ctrl_dict = copy.deepcopy(cfg["controller"])
+    ctrl_dict["mode"] = _MODES[condition]
+    chunk_ticks = max(1, int(round(float(sim["chunk_s"]) * float(sim["control_rate_hz"]))))
+    # The speech policy reads the verbal rollout once per chunk; computing it on the chunk's last
+    # tick only (instead of every tick, Algorithm 1 line 27) changes nothing it sees.
+    rollout = dict(ctrl_dict.get("rollout") or {})
+    rollout.setdefault("every_k_ticks", chunk_ticks)
+    ctrl_dict["rollout"] = rollout
+    passes = dict(ctrl_dict.get("passes") or {})
+    passes.setdefault("repetitions", int(trial["repetitions"]))
+    ctrl_dict["passes"] = passes
+    ctrl_params = load_controller_params(ctrl_dict)
+
+    # The participant and the trial's randomness.
+    participant = dict(cfg["learner"]) or sample_participants(1, int(seed))[0]
+    participant.setdefault("participant", int(trial["participant"]))
+    if "seed" not in participant or "reading_seed" not in participant:
+        raise rgc.ConfigError("learner: a participant dict from rgc.sim.sample_participants (needs seed, reading_seed)")
+    noise_seed, reading_rng = trial_seeds(participant, int(seed))
+    session_params = _core.SessionParams()
+    session_params.control_rate_hz = float(sim["control_rate_hz"])
+    session_params.time_limit_s = float(trial["time_limit_s"])
+    session_params.telemetry_decimation = int(trial["telemetry_decimation"])
+    session_params.safety = _set_fields(_core.SafetyParams(), sim["safety"], "sim.safety")
+    robot_params = _set_fields(_core.SimulatedUR5Params(), sim["robot_sim"], "sim.robot_sim")
+    robot_params.seed = int(np.random.SeedSequence([int(seed), 7]).generate_state(1, np.uint64)[0])
+    session_params.robot = robot_params
+
+    # What the learner remembers: the path it was shown, sampled.
+    S = reference.duration
+    mem_t = np.linspace(0.0, S, max(2, int(round(S * float(sim["memory_rate_hz"]))) + 1))
+    mem_x = np.array([reference.evaluate(s)[0] for s in mem_t])
+    session = _core.SimulationSession(
+        model, ctrl_params, reference, session_params, q0, learner_params(participant), float(P), float(V),
+        mem_t, mem_x, int(trial["repetitions"]), noise_seed)
+
+    if sim["sensor_fault"]:
+        session.set_sensor_fault(_sensor_fault(sim["sensor_fault"]))
+    ablation = cfg.get("ablation")
+    if condition == "adaptive_oracle":
+        session.controller.set_estimate_override(float(P), float(V))
+    elif condition == "adaptive_fixed":
+        a = ablation or {}
+        session.controller.set_estimate_override(float(a.get("P_hat", 0.5)), float(a.get("V_hat", 0.5)))
+
+    # Speech.
+    policy = None
+    if _POLICY[condition] is not None:
+        from rgc.language import SpeechPolicy
+
+        f2l = _force_to_language()
+        reader = make_reader(participant)  # the learner's own reading of what it hears
+        speech_cfg = dict(cfg["speech"])
+        # The paper has no minimum-impulse threshold (the prototype's adaptive controller used 1 N s;
+        # set speech.min_impulse_Ns = 1.0 for it). docs/simulation.md, "Speech".
+        speech_cfg.setdefault("min_impulse_Ns", 0.0)
+        speech_cfg.setdefault("seed", int(np.random.SeedSequence([int(seed), 11]).generate_state(1, np.uint32)[0]))
+        speech_cfg.setdefault("wpm", float(sim["wpm"]))
+        policy = (SpeechPolicy.fixed(speech_cfg, f2l=f2l) if _POLICY[condition] == "fixed"
+                  else SpeechPolicy(speech_cfg, f2l=f2l))
+        clock = _speech_clock(str(sim["speech_engine"]), float(sim["wpm"]))
+
+    info = {
+        "condition": condition, "P": int(P) if float(P).is_integer() else float(P),
+        "V": int(V) if float(V).is_integer() else float(V), "seed": int(seed),
+        "participant": participant.get("participant"), "trial": trial["trial"],
+        "session_position": trial["session_position"], "robot": sim["robot"],
+        "control_rate_hz": session_params.control_rate_hz, "repetitions": trial["repetitions"],
+        "time_limit_s": trial["time_limit_s"], "reference_length_m": reference.length,
+        "reference_duration_s": reference.duration,
+    }
+    writer = TrialWriter(out, float(sim["flush_interval_s"])) if out is not None else None
+    names = list(_core.SimulationSession.TELEMETRY_COLUMNS)
+    chunks: list[np.ndarray] = []
+    events: list[dict] = []
+
+    def emit(event: dict) -> None:
+        events.append(event)
+        if writer is not None:
+            writer.event(event)
+
+    emit({"type": "phase", "t": 0.0, "phase": "start", "condition": condition})
+    last_rep, last_outward = 0, True
+    first = True
+    try:
+        while not session.ended:
+            # One tick first, then whole chunks: the rollout (every chunk_ticks, from tick 0) is then
+            # computed on the last tick before each decision.
+            rows = session.advance(1 if first else chunk_ticks)
+            first = False
+            if len(rows):
+                chunks.append(rows)
+                if writer is not None:
+                    writer.append({n: rows[:, i] for i, n in enumerate(names)})
+            t = session.t
+            o = session.output
+            if o.repetition != last_rep or o.outward != last_outward:
+                emit({"type": "phase", "t": t, "phase": "outward" if o.outward else "back",
+                      "repetition": int(o.repetition)})
+                last_rep, last_outward = o.repetition, o.outward
+            if policy is not None and not session.ended:
+                profile = o.rollout if o.rollout_valid else None
+                hand = float(np.linalg.norm(session.robot.tcp_position - np.asarray(start)))
+                u = policy.decide(t, profile, o.rollout_dt if o.rollout_valid else None, o.P_hat, o.V_hat,
+                                  hand_from_start_m=hand)
+                if u is not None:
+                    seconds = clock.seconds(u.text)
+                    policy.notify_spoken(t, seconds)
+                    status = listen(session.learner, reader, reading_rng, t, seconds, u.text,
+                                    dt=float(sim["reading_dt_s"]))
+                    session.set_speaking(t, seconds)
+                    emit({"type": "utterance", "onset": t, "duration": seconds, "text": u.text,
+                          "words": int(u.words), "category": u.category, "adverb": u.adverb,
+                          "direction": u.direction, "engine": clock.engine, "heard": str(status).split(".")[-1]})
+            if progress is not None:
+                progress(t, float(trial["time_limit_s"]))
+            if sim["realtime"]:
+                lag = t - (time.perf_counter() - wall0)
+                if lag > 0:
+                    time.sleep(lag)
+        phase = str(session.phase_name)
+        if phase == "protective_stop":
+            ev = session.safety.event
+            emit({"type": "fault", "t": float(ev.t), "fault": str(ev.fault).split(".")[-1], "value": float(ev.value)})
+        emit({"type": "phase", "t": session.t, "phase": phase})
+        info.update(completed=phase == "completed", phase=phase, duration=session.t,
+                    wall_time_s=time.perf_counter() - wall0, ticks=int(session.ticks),
+                    utterances=sum(1 for e in events if e["type"] == "utterance"),
+                    speech_engine=clock.engine if policy is not None else None)
+    finally:
+        if writer is not None:
+            writer.close()
+    if out is not None:
+        write_trial_info(out, info)
+    data = np.concatenate(chunks) if chunks else np.zeros((0, len(names)))
+    telemetry = pd.DataFrame(data, columns=names)
+    for col in ("speaking", "outward", "completed", "learner_saturated"):
+        telemetry[col] = telemetry[col].astype(bool)
+    for col in ("repetition", "safety_status", "safety_limits", "controller_status", "phase"):
+        telemetry[col] = telemetry[col].astype(np.int64)
+    return TrialResult(telemetry=telemetry, events=events, completed=info["completed"], duration=session.t,
+                       phase=phase, info=info, folder=Path(out) if out is not None else None)

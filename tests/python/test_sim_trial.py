@@ -1,0 +1,192 @@
+"""rgc.sim.run_trial: the fast deterministic simulation, its files, faults, and how the pieces fit."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import rgc
+from rgc.sim import calibrate_estimator, run_trial, sample_participants
+from rgc.sim.telemetry import read_trial
+
+FAST = {"controller": {"rollout": {"every_k_ticks": 50}}}
+DESIGN_COLUMNS = ["t", "A_p", "A_v", "P_hat", "V_hat", "c_p", "c_v", "S", "port_energy", "speaking"] + [
+    f"{v}_{a}" for v in ("x", "xd", "x_ref", "xd_ref", "e", "ed", "F_h", "U_p", "U_v") for a in "xyz"]
+
+
+@pytest.fixture(scope="module")
+def people():
+    return sample_participants(3, seed=5)
+
+
+def config(person, **sections):
+    cfg = {"controller": {"rollout": {"every_k_ticks": 50}}, "learner": person}
+    cfg.update(sections)
+    return cfg
+
+
+def test_trial_completes_with_the_design_columns(people):
+    r = run_trial("physical_only", 1, 1, seed=3, config=config(people[0]))
+    assert r.completed and r.phase == "completed"
+    assert r.duration < r.info["time_limit_s"]
+    tel = r.telemetry
+    for col in DESIGN_COLUMNS:
+        assert col in tel.columns, col
+    # Internal consistency against the definitions: e = x_ref - x, ed = xd_ref - xd (Eqs. 7-8).
+    for a in "xyz":
+        np.testing.assert_allclose(tel[f"e_{a}"], tel[f"x_ref_{a}"] - tel[f"x_{a}"], atol=1e-12)
+        np.testing.assert_allclose(tel[f"ed_{a}"], tel[f"xd_ref_{a}"] - tel[f"xd_{a}"], atol=1e-12)
+    assert np.all(np.diff(tel["t"]) > 0)
+    assert tel["repetition"].iloc[-1] == r.info["repetitions"]
+    # physical_only never speaks and has no verbal channel.
+    assert not tel["speaking"].any() and np.all(tel[["U_v_x", "U_v_y", "U_v_z"]].to_numpy() == 0)
+    assert all(e["type"] != "utterance" for e in r.events)
+
+
+def test_same_seed_same_trial_other_seed_other_trial(people):
+    a = run_trial("baseline", 0, 1, seed=11, config=config(people[1], sim={"speech_engine": "offline"}))
+    b = run_trial("baseline", 0, 1, seed=11, config=config(people[1], sim={"speech_engine": "offline"}))
+    c = run_trial("baseline", 0, 1, seed=12, config=config(people[1], sim={"speech_engine": "offline"}))
+    assert a.telemetry.equals(b.telemetry) and a.events == b.events
+    assert not a.telemetry[["F_h_x"]].equals(c.telemetry[["F_h_x"]])
+
+
+def test_speech_reaches_the_learner_and_the_record(people):
+    r = run_trial("verbal_only", 1, 1, seed=2, config=config(people[0], sim={"speech_engine": "offline"}))
+    utterances = [e for e in r.events if e["type"] == "utterance"]
+    assert utterances, "the verbal-only robot should speak"
+    tel = r.telemetry
+    for u in utterances:
+        assert u["words"] == len(u["text"].split()) and u["category"] in ("instructional", "encouraging")
+        assert u["heard"] in ("Accepted", "AcceptedTruncated")
+        inside = tel[(tel.t >= u["onset"] + 0.02) & (tel.t < u["onset"] + u["duration"] - 0.02)]
+        assert inside["speaking"].all()  # the controller saw the robot speaking
+    # No overlap: each utterance starts after the previous one ended.
+    for prev, nxt in zip(utterances, utterances[1:]):
+        assert nxt["onset"] >= prev["onset"] + prev["duration"] - 1e-9
+    assert np.all(tel[["U_p_x", "U_p_y", "U_p_z"]].to_numpy() == 0)  # the robot does not push
+
+
+def test_files_are_the_result(tmp_path: Path, people):
+    r = run_trial("adaptive", 0, 0, seed=4, out=tmp_path / "trial", config=config(people[2], sim={"speech_engine": "offline"}))
+    files = read_trial(tmp_path / "trial")
+    assert not files.truncated
+    assert files.info["completed"] == r.completed and files.info["condition"] == "adaptive"
+    np.testing.assert_array_equal(files.telemetry.to_numpy(dtype=float), r.telemetry.to_numpy(dtype=float))
+    assert files.events == json.loads(json.dumps(r.events))
+
+
+def test_oracle_ablation_uses_the_true_regime(people):
+    r = run_trial("adaptive_oracle", 1, 0, seed=1, config=config(people[0], sim={"speech_engine": "offline"}))
+    np.testing.assert_allclose(r.telemetry["P_hat"], 1.0)
+    np.testing.assert_allclose(r.telemetry["V_hat"], 0.0)
+    # Eqs. (24)-(25), (34): c_p = 0.5, c_v = 1 -> A_p = 2/3.
+    np.testing.assert_allclose(r.telemetry["A_p"], 2.0 / 3.0)
+    f = run_trial("adaptive_fixed", 1, 0, seed=1, config=config(people[0], ablation={"estimator": "fixed", "P_hat": 0.5, "V_hat": 0.5},
+                                                               sim={"speech_engine": "offline"}))
+    np.testing.assert_allclose(f.telemetry["A_p"], 0.5)
+
+
+@pytest.mark.parametrize("kind, fault", [
+    ("NonFinite", "NonFiniteForce"),
+    ("Frozen", "StaleSensor"),
+    ("Offset", "OverForce"),
+    ("Spike", "OverForce"),
+])
+def test_sensor_faults_stop_safely(kind, fault, people):
+    from rgc.sim.trial import run_trial as rt
+
+    r = rt("baseline", 0, 0, seed=1, config=config(people[0], sim={"speech_engine": "offline", "sensor_fault": {
+        "kind": kind, "start_s": 3.0, "end_s": 4.0, "force_N": [0.0, 250.0, 0.0]}}))
+    assert r.phase == "protective_stop" and not r.completed
+    faults = [e for e in r.events if e["type"] == "fault"]
+    assert faults and faults[0]["fault"] == fault
+    assert 2.99 <= faults[0]["t"] <= 3.05  # within a few ticks of the fault (a frozen sample keeps its stamp)
+    sent = r.telemetry[["v_sent_x", "v_sent_y", "v_sent_z"]].to_numpy()
+    assert np.all(np.isfinite(sent))  # a non-finite command is never sent
+    assert np.all(r.telemetry[["xd_cmd_x", "xd_cmd_y", "xd_cmd_z"]].apply(np.isfinite).to_numpy())
+
+
+def test_small_spike_is_clamped_not_stopped(people):
+    r = run_trial("baseline", 0, 0, seed=1, config=config(people[0], sim={"speech_engine": "offline", "sensor_fault": {
+        "kind": "Spike", "start_s": 3.0, "force_N": [0.0, 100.0, 0.0]}}))
+    assert r.phase == "completed"
+    assert np.linalg.norm(r.telemetry[["F_h_x", "F_h_y", "F_h_z"]].to_numpy(), axis=1).max() <= 60.0 + 1e-9
+
+
+@pytest.mark.parametrize("cfg, fragment", [
+    ({"sim": {"robt": "ur5"}}, "sim.robt"),
+    ({"sim": {"robot": "ur10"}}, "sim.robot"),
+    ({"trial": {"time_limit": 3}}, "trial.time_limit"),
+    ({"controller": {"gains": {"K_p": -1.0}}}, "gains.K_p"),
+    ({"speech": {"rate_a": "fast"}}, "rate_a"),
+    ({"simulation": {}}, "simulation"),
+])
+def test_bad_config_names_the_key(cfg, fragment, people):
+    cfg = dict(cfg, learner=people[0])
+    with pytest.raises(rgc.ConfigError, match=fragment.replace(".", r"\.")):
+        run_trial("adaptive", 0, 0, config=cfg)
+
+
+def test_bad_arguments():
+    with pytest.raises(rgc.ConfigError, match="condition"):
+        run_trial("hybrid", 0, 0)
+    with pytest.raises(rgc.ConfigError, match="P: must be"):
+        run_trial("adaptive", 2, 0)
+
+
+def test_kill_minus_9_mid_trial_keeps_everything_flushed(tmp_path: Path, people):
+    out = tmp_path / "killed"
+    script = textwrap.dedent(f"""
+        import json, sys
+        from rgc.sim import run_trial
+        person = json.loads(sys.argv[1])
+        run_trial("physical_only", 0, 0, seed=1, out={str(out)!r},
+                  config={{"learner": person, "sim": {{"realtime": True, "flush_interval_s": 0.2}},
+                           "trial": {{"time_limit_s": 60.0}}}})
+        """)
+    proc = subprocess.Popen([sys.executable, "-c", script, json.dumps(people[0])], env=dict(os.environ))
+    seen = 0
+    try:
+        deadline = time.monotonic() + 60.0
+        while time.monotonic() < deadline and seen < 300:  # several flushes of real-time telemetry
+            time.sleep(0.2)
+            if (out / "telemetry.arrows").exists():
+                seen = len(read_trial(out).telemetry)
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=10)
+    assert proc.returncode == -signal.SIGKILL
+    files = read_trial(out)
+    assert seen >= 300 and len(files.telemetry) >= seen
+    assert files.info is None  # it never finished
+    t = files.telemetry["t"].to_numpy()
+    assert t[0] == 0.0 and np.all(np.diff(t) > 0) and t[-1] < 60.0
+    assert files.events and files.events[0]["type"] == "phase"
+
+
+def test_the_filter_tells_the_regimes_apart():
+    """Issue: over seeded trials, P_hat is higher for P = 1 learners than for P = 0, and V_hat higher
+    for V = 1 than V = 0, with the observation model calibrated on other simulated participants."""
+    cal = calibrate_estimator(FAST, participants=2, seed=77)
+    est = {k: cal[k] for k in ("features", "mean", "covariance")}
+    people = sample_participants(4, seed=21)
+    P_hat = {0: [], 1: []}
+    V_hat = {0: [], 1: []}
+    for i, person in enumerate(people):
+        for P, V in ((0, 0), (0, 1), (1, 0), (1, 1)):
+            r = run_trial("adaptive", P, V, seed=100 + i, config={
+                "learner": person, "controller": {"rollout": {"every_k_ticks": 50}, "estimator": est},
+                "sim": {"speech_engine": "offline"}})
+            P_hat[P].append(r.telemetry["P_hat"].mean())
+            V_hat[V].append(r.telemetry["V_hat"].mean())
+    assert np.mean(P_hat[1]) > np.mean(P_hat[0])
+    assert np.mean(V_hat[1]) > np.mean(V_hat[0])
