@@ -84,3 +84,22 @@ def test_trial_command_is_deterministic(tmp_path, capsys):
     assert strip(first) == strip(second) and len(strip(first)) == 7
     info = json.loads((tmp_path / "a" / "trial.json").read_text())
     assert info["seed"] == 3 and info["status"] == "finished" and not math.isnan(info["duration"])
+
+
+def test_the_estimator_is_calibrated_once_and_reused(tmp_path):
+    """The simulated study fits the filter's Gaussians on its own calibration learners (A.5) and a
+    resumed study reuses that fit instead of refitting."""
+    import numpy as np
+
+    cfg = config.resolve({"study": {"participants": 1, "conditions": ["adaptive"], "ablations": [],
+                                    "regimes": [[0, 0]], "repetitions": 1, "time_limit_s": 8.0,
+                                    "calibration_participants": 1}})
+    runner.run_study(cfg, str(tmp_path), jobs=1, progress=False, analyze=False)
+    path = tmp_path / runner.CALIBRATION_FILE
+    fit = json.loads(path.read_text())
+    assert fit["features"] == "error_vector"
+    assert np.array(fit["mean"]).shape == (4, 6) and np.array(fit["covariance"]).shape == (4, 6, 6)
+    assert all(n > 100 for n in fit["calibration"]["samples_per_state"])
+    stamp = path.stat().st_mtime_ns
+    runner.run_study(cfg, str(tmp_path), jobs=1, progress=False, analyze=False)
+    assert path.stat().st_mtime_ns == stamp

@@ -157,7 +157,8 @@ class _SpeechClock:
             if self.engine == "offline":
                 self._cache[text] = self._estimate(text, self.wpm)
             else:
-                path = os.path.join(self._tmp, "u.wav")
+                # One file per process: worker processes forked from a parent share this object.
+                path = os.path.join(self._tmp, f"u-{os.getpid()}.wav")
                 self._cache[text] = float(self._speak(text, path, wpm=self.wpm, engine="espeak-ng").seconds)
         return self._cache[text]
 
@@ -255,7 +256,6 @@ def run_trial(condition: str, P: float, V: float, seed: int = 0, out: str | os.P
 
     # The participant and the trial's randomness.
     participant = dict(cfg["learner"]) or sample_participants(1, int(seed))[0]
-    participant.setdefault("participant", int(trial["participant"]))
     if "seed" not in participant or "reading_seed" not in participant:
         raise rgc.ConfigError("learner: a participant dict from rgc.sim.sample_participants (needs seed, reading_seed)")
     noise_seed, reading_rng = trial_seeds(participant, int(seed))
@@ -305,7 +305,7 @@ def run_trial(condition: str, P: float, V: float, seed: int = 0, out: str | os.P
     info = {
         "condition": condition, "P": int(P) if float(P).is_integer() else float(P),
         "V": int(V) if float(V).is_integer() else float(V), "seed": int(seed),
-        "participant": participant.get("participant"), "trial": trial["trial"],
+        "participant": trial["participant"], "trial": trial["trial"],
         "session_position": trial["session_position"], "robot": sim["robot"],
         "control_rate_hz": session_params.control_rate_hz, "repetitions": trial["repetitions"],
         "time_limit_s": trial["time_limit_s"], "reference_length_m": reference.length,

@@ -54,13 +54,16 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "verbal_only_P": 1,            # P held by verbal_only (it varies only V)
         "physical_only_V": 1,          # V held by physical_only (it varies only P)
         "repetitions": 2,              # repetitions of the exercise that complete a trial
-        "time_limit_s": 30.0,          # [s] a trial not done by then is recorded as not completed
+        "time_limit_s": 45.0,          # [s] a trial not done by then is recorded as not completed
+                                       #     (the slowest tempo of the population needs ~30 s)
         "jobs": 0,                     # worker processes; 0 = one per CPU core
         "ablations": ["oracle", "fixed"],
         "fixed_P_hat": 0.5,            # the belief held by the adaptive_fixed ablation
         "fixed_V_hat": 0.5,
         "telemetry_decimation": 5,     # keep every k-th control tick in the telemetry
         "order": "balanced_latin_square",
+        "calibrate_estimator": True,   # fit the filter's Gaussians on simulated annotated trials (A.5)
+        "calibration_participants": 4, # calibration learners (own seed, not study participants)
     },
     "controller": {},
     "learner": {},
@@ -161,6 +164,9 @@ def _validate_study(s: dict) -> None:
     s["fixed_V_hat"] = _number("study.fixed_V_hat", s["fixed_V_hat"], lo=0.0, hi=1.0)
     s["telemetry_decimation"] = _int("study.telemetry_decimation", s["telemetry_decimation"], lo=1)
     s["order"] = _choice("study.order", s["order"], ORDER_RULES)
+    if not isinstance(s["calibrate_estimator"], bool):
+        raise _err("study.calibrate_estimator", f"must be true or false, got {s['calibrate_estimator']!r}")
+    s["calibration_participants"] = _int("study.calibration_participants", s["calibration_participants"], lo=1)
 
 
 def _validate_analysis(a: dict, participants: int) -> None:

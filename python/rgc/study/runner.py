@@ -10,6 +10,7 @@ a finished one is kept as it is.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import copy
 import datetime as _dt
 import json
 import os
@@ -114,6 +115,44 @@ def _check_same_study(out_dir: str, cfg: Mapping[str, Any]) -> None:
                               f"(see {path}); use another --out folder")
 
 
+CALIBRATION_FILE = "estimator_calibration.json"
+
+
+def with_calibrated_estimator(cfg: Mapping[str, Any], out_dir: str, progress: bool = True) -> Mapping[str, Any]:
+    """The config with the compliance filter's observation model fitted on simulated annotated
+    trials (rgc.sim.calibrate_estimator, App. A.5), unless ``[study] calibrate_estimator`` is false or
+    ``[controller.estimator]`` already gives ``mean`` and ``covariance`` (e.g. from ``--params``).
+    The fit is stored in DIR/estimator_calibration.json and reused when the study is resumed."""
+    s = cfg["study"]
+    est = dict((cfg.get("controller") or {}).get("estimator") or {})
+    if not s["calibrate_estimator"] or ("mean" in est and "covariance" in est):
+        return cfg
+    path = os.path.join(out_dir, CALIBRATION_FILE)
+    if os.path.exists(path):
+        with open(path, encoding="utf-8") as f:
+            fit = json.load(f)
+    else:
+        from rgc.sim.calibration import REGIMES, calibrate_estimator
+
+        n = s["calibration_participants"]
+        bar = Progress("calibration", n * len(REGIMES), enabled=progress)
+        base = {k: copy.deepcopy(cfg[k]) for k in ("controller", "speech", "sim")}
+        base["trial"] = {"repetitions": s["repetitions"], "time_limit_s": s["time_limit_s"],
+                         "telemetry_decimation": s["telemetry_decimation"]}
+        fit = calibrate_estimator(base, participants=n, seed=int(s["seed"]) + 1_000_003,
+                                  population=cfg.get("learner") or None,
+                                  features=est.get("features", "error_vector"),
+                                  progress=lambda done, total: bar.update(done))
+        write_json_atomic(path, fit)
+    out = copy.deepcopy(dict(cfg))
+    controller = dict(out.get("controller") or {})
+    estimator = dict(controller.get("estimator") or {})
+    estimator.update({k: fit[k] for k in ("features", "mean", "covariance")})
+    controller["estimator"] = estimator
+    out["controller"] = controller
+    return out
+
+
 def run_study(cfg: Mapping[str, Any], out_dir: str, *, jobs: int | None = None,
               trial_fn: TrialFunction | None = None,
               participants_fn: Callable[[int, int, Any], Sequence[Mapping[str, Any]]] | None = None,
@@ -142,6 +181,9 @@ def run_study(cfg: Mapping[str, Any], out_dir: str, *, jobs: int | None = None,
     ids = [protocol.participant_id(i) for i in range(len(participants))]
     write_json_atomic(os.path.join(out_dir, "participants.json"),
                       {pid: p for pid, p in zip(ids, participants)})
+
+    if trial_fn is None:
+        cfg = with_calibrated_estimator(cfg, out_dir, progress=progress)
 
     specs = protocol.build_trials(cfg)
     trials_dir = os.path.join(out_dir, "trials")
