@@ -70,4 +70,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # Run through the package module, so that `python -m rgc.cli` and the subcommands share one
+    # rgc.cli (and one UsageError class) instead of a second copy named __main__.
+    from rgc.cli import main as _main
+
+    sys.exit(_main())
