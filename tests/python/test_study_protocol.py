@@ -66,7 +66,7 @@ def test_run_trial_config_contract():
     rc = protocol.run_trial_config(cfg, specs["adaptive"], person)
     assert rc["learner"] == person and rc["sim"] == {"rate_hz": 125}
     assert rc["trial"]["repetitions"] == 3 and rc["trial"]["time_limit_s"] == 12.0
-    assert rc["trial"]["participant"] == "p01" and "ablation" not in rc
+    assert rc["trial"]["participant"] == 0 and "ablation" not in rc
     assert protocol.run_trial_config(cfg, specs["adaptive_oracle"], person)["ablation"] == {"estimator": "oracle"}
     assert protocol.run_trial_config(cfg, specs["adaptive_fixed"], person)["ablation"] == {
         "estimator": "fixed", "P_hat": 0.25, "V_hat": 0.5}

@@ -35,7 +35,7 @@ def test_outputs(tmp_path):
     assert info["status"] == "finished" and info["participant"] == "p01" and info["condition"] == "adaptive"
     assert (info["P"], info["V"], info["trial"]) == (1, 1, 0) and info["completed"] is True
     assert info["backend"] == "synthetic"  # what the back-end wrote is kept
-    assert info["config_trial"]["participant"] == "p01"
+    assert info["config_trial"]["participant"] == 0
     metrics = pd.read_csv(tmp_path / "metrics.csv")
     assert list(metrics.columns) == ["participant", "condition", "P", "V", "trial", "metric", "value"]
     assert set(metrics.metric) >= {"position_error", "velocity_error", "smoothness", "completion_time",
