@@ -12,11 +12,9 @@ from typing import Any
 
 import pandas as pd
 import pyarrow as pa
-import pyarrow.ipc as ipc
 
-TELEMETRY_FILE = "telemetry.arrows"
-EVENTS_FILE = "events.jsonl"
-TRIAL_FILE = "trial.json"
+from rgc.sim import telemetry
+from rgc.sim.telemetry import EVENTS_FILE, TELEMETRY_FILE, TRIAL_FILE  # noqa: F401 (re-exported)
 
 
 def read_telemetry(trial_dir: str | os.PathLike) -> pd.DataFrame:
@@ -32,40 +30,12 @@ def read_telemetry_columns(trial_dir: str | os.PathLike) -> dict:
 
 def read_telemetry_table(trial_dir: str | os.PathLike) -> pa.Table:
     """The telemetry of a trial as an Arrow table (complete record batches only)."""
-    path = os.path.join(os.fspath(trial_dir), TELEMETRY_FILE)
-    batches = []
-    with pa.OSFile(path, "rb") as f:
-        try:
-            reader = ipc.open_stream(f)
-        except pa.ArrowInvalid:
-            return pa.table({})
-        while True:
-            try:
-                batches.append(reader.read_next_batch())
-            except StopIteration:
-                break
-            except (pa.ArrowInvalid, OSError):
-                break  # a batch cut short by a killed writer
-        schema = reader.schema
-    return pa.Table.from_batches(batches, schema=schema)
+    return telemetry.read_telemetry_table(os.path.join(os.fspath(trial_dir), TELEMETRY_FILE))[0]
 
 
 def read_events(trial_dir: str | os.PathLike) -> list[dict[str, Any]]:
     """The events of a trial (complete JSON lines only; a missing file means no events)."""
-    path = os.path.join(os.fspath(trial_dir), EVENTS_FILE)
-    if not os.path.exists(path):
-        return []
-    events = []
-    with open(path, encoding="utf-8") as f:
-        for line in f:
-            line = line.strip()
-            if not line:
-                continue
-            try:
-                events.append(json.loads(line))
-            except json.JSONDecodeError:
-                break  # the last line of a killed trial may be cut short
-    return events
+    return telemetry.read_events(os.path.join(os.fspath(trial_dir), EVENTS_FILE))
 
 
 def read_trial_info(trial_dir: str | os.PathLike) -> dict[str, Any] | None:

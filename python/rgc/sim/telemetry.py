@@ -160,31 +160,33 @@ class TrialFiles:
     truncated: bool = False  # the telemetry stream ended inside a batch (a crash)
 
 
-def read_telemetry(path: str | os.PathLike) -> tuple["Any", bool]:
-    """All complete record batches of a telemetry stream as a DataFrame, and whether it was cut."""
-    import pandas as pd
-
-    batches: list[pa.RecordBatch] = []
-    truncated = False
+def read_telemetry_table(path: str | os.PathLike) -> tuple[pa.Table, bool]:
+    """All complete record batches of a telemetry stream as an Arrow table, and whether it was cut."""
     with open(path, "rb") as f:
         data = f.read()
     if not data:
-        return pd.DataFrame(), False
+        return pa.table({}), False
     try:
         reader = ipc.open_stream(pa.BufferReader(data))
     except pa.ArrowInvalid:
-        return pd.DataFrame(), True
+        return pa.table({}), True
+    batches: list[pa.RecordBatch] = []
+    truncated = False
     while True:
         try:
             batches.append(reader.read_next_batch())
         except StopIteration:
             break
         except (pa.ArrowInvalid, OSError):
-            truncated = True
+            truncated = True  # a batch cut short by a killed writer
             break
-    if not batches:
-        return reader.schema.empty_table().to_pandas(), truncated
-    return pa.Table.from_batches(batches).to_pandas(), truncated
+    return pa.Table.from_batches(batches, schema=reader.schema), truncated
+
+
+def read_telemetry(path: str | os.PathLike) -> tuple["Any", bool]:
+    """All complete record batches of a telemetry stream as a DataFrame, and whether it was cut."""
+    table, truncated = read_telemetry_table(path)
+    return table.to_pandas(), truncated
 
 
 def read_events(path: str | os.PathLike) -> list[dict]:
