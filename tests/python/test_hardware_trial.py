@@ -27,16 +27,17 @@ def push_along_the_exercise(t):
     return (-8.0, 1.0, 0.0, 0.0, 0.0, 0.0) if t > 0.1 else (0.0,) * 6
 
 
-def run_hw_trial(tmp_path, dry_run=False, live=True, **double_kw):
+def run_hw_trial(tmp_path, dry_run=False, live=True, condition="adaptive", config=None, **double_kw):
     from rgc.robots.trial import hardware_trial_function
 
     double_kw.setdefault("force", push_along_the_exercise)
     double = URRTDEDouble(**double_kw)
-    cfg = URConfig(host="192.0.2.10", still_window_s=0.02, telemetry_live=live)
+    cfg = URConfig(host="192.0.2.10", still_window_s=0.02, telemetry_live=live, mute=True)
     fn = hardware_trial_function(cfg, dry_run=dry_run, control_factory=double.control_factory,
                                  receive_factory=double.receive_factory, dashboard_factory=double.dashboard_factory)
     out = tmp_path / "trial"
-    result = fn("adaptive", 1, 1, seed=0, out=str(out), config={"controller": {}, "trial": {"time_limit_s": 1.0}})
+    result = fn(condition, 1, 1, seed=0, out=str(out),
+                config=config or {"controller": {}, "trial": {"time_limit_s": 1.0}})
     return double, result, out
 
 
@@ -135,3 +136,27 @@ def test_hw_trial_fallback_command(tmp_path, monkeypatch, capsys):
     info = read_trial(out).info
     assert info["condition"] == "baseline" and info["periods"] == 250 and info["stop_reason"] == "completed"
     assert "baseline on ur5e at 192.0.2.10" in capsys.readouterr().out
+
+
+def test_hardware_trial_speaks_like_the_simulation(tmp_path):
+    """The baseline's fixed policy speaks on the robot too: utterance events with their real
+    duration, the controller's speaking input set while one lasts, none overlapping."""
+    from rgc.sim.telemetry import read_trial
+
+    double, result, out = run_hw_trial(tmp_path, condition="baseline", config={
+        "controller": {}, "trial": {"time_limit_s": 4.0}, "sim": {"speech_engine": "offline"}})
+    files = read_trial(out)
+    utterances = [e for e in files.events if e["type"] == "utterance"]
+    assert utterances, "the baseline speaks at a constant rate"
+    tel = files.telemetry
+    for u in utterances:
+        assert u["engine"] == "offline"
+        assert u["duration"] > 0 and u["words"] == len(u["text"].split())
+        during = tel[(tel.t >= u["onset"] + 0.01) & (tel.t < u["onset"] + u["duration"] - 0.01)]
+        assert len(during) and during["speaking"].astype(bool).all()
+    for a, b in zip(utterances, utterances[1:]):
+        assert b["onset"] >= a["onset"] + a["duration"] - 1e-6
+    # physical_only says nothing
+    double, result, out2 = run_hw_trial(tmp_path / "p", condition="physical_only", config={
+        "controller": {}, "trial": {"time_limit_s": 1.0}, "sim": {"speech_engine": "offline"}})
+    assert not [e for e in read_trial(out2).events if e["type"] == "utterance"]

@@ -50,8 +50,10 @@ class ControllerTick:
     Returns None once the controller reports the exercise completed (ends the loop).
     """
 
-    def __init__(self, controller) -> None:
+    def __init__(self, controller, speech=None) -> None:
         self.controller = controller
+        self.speech = speech  # HardwareSpeech or None: decides every 0.1 s, speaks in a thread
+        self.t0: float | None = None  # robot time of the first period: trial time 0, as in telemetry
         self.out = controller.make_output()
         zero = np.zeros(3)
         self.measurement = rgc.Measurement(0.0, zero, zero, zero)
@@ -63,7 +65,13 @@ class ControllerTick:
         m.x = state.T_base_tool0[:3, 3]
         m.xd = state.tcp_twist[:3]
         m.F_h = state.wrench_base[:3]
+        if self.t0 is None:
+            self.t0 = state.t
+        if self.speech is not None:
+            m.speaking = self.speech.speaking(state.t - self.t0)
         self.controller.step(m, self.out)
+        if self.speech is not None:
+            self.speech.update(state.t - self.t0, self.out)
         if self.out.completed:
             return None
         self.twist[:3] = self.out.xd_cmd
@@ -120,7 +128,7 @@ class TelemetryRecorder:
         c["belief_00"][i], c["belief_01"][i], c["belief_10"][i], c["belief_11"][i] = b[0], b[1], b[2], b[3]
         c["s"][i], c["repetition"][i], c["outward"][i] = o.s, o.repetition, o.outward
         c["progress"][i], c["S"][i], c["port_energy"][i] = o.progress, o.S, o.port_energy
-        c["speaking"][i] = 0.0
+        c["speaking"][i] = float(self.tick.measurement.speaking)
         c["safety_status"][i] = status  # int(rgc.SafetyStatus)
         c["loop_body_s"][i] = body_s
         self.n += 1
@@ -204,16 +212,25 @@ def hardware_trial_function(cfg: URConfig, *, dry_run: bool = False, control_fac
         try:
             start = robot.read_sample()
             trajectory = default_trajectory(start.tcp_position(), reference, int(sim.get("reference_seed", 0)))
-            tick = ControllerTick(rgc.GuidanceController(params, trajectory))
+            controller = rgc.GuidanceController(params, trajectory)
         except BaseException:
             robot.close()
             raise
         with TrialWriter(out) as writer:
+            from .speech import HardwareSpeech
+
+            speech = HardwareSpeech(condition, config.get("speech") or {}, writer, seed=seed,
+                                    engine=str(sim.get("speech_engine", "auto")), wpm=float(sim.get("wpm", 175.0)),
+                                    chunk_s=float(sim.get("chunk_s", 0.1)), play=not cfg.mute)
+            tick = ControllerTick(controller, speech)
             writer.event({"type": "phase", "name": "hardware", "robot": cfg.robot, "host": cfg.host,
                           "controller_version": robot.controller_version, "rate_hz": robot.rate_hz,
                           "dry_run": dry_run, "condition": condition, "P": P, "V": V, "seed": seed})
             recorder = TelemetryRecorder(writer, tick, decimation, live=cfg.telemetry_live)
-            result = run_loop(robot, tick, max_periods=int(time_limit_s * robot.rate_hz), on_period=recorder)
+            try:
+                result = run_loop(robot, tick, max_periods=int(time_limit_s * robot.rate_hz), on_period=recorder)
+            finally:
+                speech.close()
             recorder.finish()
             for e in result.events:
                 writer.event(e)

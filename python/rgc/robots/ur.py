@@ -100,6 +100,7 @@ class URConfig:
     orientation_gain: float = 1.0         # [1/s] hold the start orientation: w = k * rotvec(R0 R^T)
     max_consecutive_overruns: int = 10    # loop bodies in a row longer than a period -> stop
     telemetry_live: bool = True           # write telemetry during the trial (crash-tolerant) or after it
+    mute: bool = False                    # render speech (durations, events) but do not play it
     rt_priority: int = 0                  # SCHED_FIFO priority of the loop thread and ur_rtde's threads
                                           # (1-99; 0 = ordinary scheduling); best effort, reported
     reference_csv: str | None = None      # recorded path (base frame) for real trials; None: built-in exercise

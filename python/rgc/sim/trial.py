@@ -137,7 +137,7 @@ def _force_to_language():
     return ForceToLanguage.default()
 
 
-class _SpeechClock:
+class SpeechClock:
     """Real spoken durations, cached per (text, wpm): espeak-ng renders each phrase once."""
 
     def __init__(self, engine: str, wpm: float) -> None:
@@ -152,7 +152,17 @@ class _SpeechClock:
         self._cache: dict[str, float] = {}
         self._tmp = tempfile.mkdtemp(prefix="rgc-speech-") if engine == "espeak-ng" else None
 
-    def seconds(self, text: str) -> float:
+    def seconds(self, text: str, play: bool = False) -> float:
+        """Spoken duration [s] of `text` (espeak-ng's WAV, or the offline estimate); with `play`,
+        the rendered WAV is also played on the audio device when there is one."""
+        if play and self.engine == "espeak-ng":
+            from rgc.language import play_wav
+
+            path = os.path.join(self._tmp, f"play-{os.getpid()}.wav")
+            seconds = float(self._speak(text, path, wpm=self.wpm, engine="espeak-ng").seconds)
+            self._cache[text] = seconds
+            play_wav(path, wait=True)
+            return seconds
         if text not in self._cache:
             if self.engine == "offline":
                 self._cache[text] = self._estimate(text, self.wpm)
@@ -164,8 +174,9 @@ class _SpeechClock:
 
 
 @functools.lru_cache(maxsize=4)
-def _speech_clock(engine: str, wpm: float) -> _SpeechClock:
-    return _SpeechClock(engine, wpm)
+def speech_clock(engine: str, wpm: float) -> "SpeechClock":
+    """The process's SpeechClock for (engine, wpm): durations cached across trials."""
+    return SpeechClock(engine, wpm)
 
 
 def _sensor_fault(d: Mapping[str, Any]) -> _core.SensorFault:
@@ -183,6 +194,23 @@ def _sensor_fault(d: Mapping[str, Any]) -> _core.SensorFault:
         else:
             raise rgc.ConfigError(f"sim.sensor_fault.{key}: unknown key (kind, start_s, end_s, force_N)")
     return f
+
+
+def make_speech_policy(condition: str, speech: Mapping[str, Any], seed: int, wpm: float):
+    """The speech policy of a condition (None for physical_only), the same in simulation and on a
+    real robot: fixed for baseline and verbal_only, adaptive for the adaptive conditions. The paper
+    has no minimum-impulse threshold (the prototype's adaptive controller used 1 N s; set
+    ``min_impulse_Ns = 1.0`` for it). docs/simulation.md, "Speech threshold"."""
+    if _POLICY[condition] is None:
+        return None
+    from rgc.language import SpeechPolicy
+
+    cfg = dict(speech)
+    cfg.setdefault("min_impulse_Ns", 0.0)
+    cfg.setdefault("seed", int(np.random.SeedSequence([int(seed), 11]).generate_state(1, np.uint32)[0]))
+    cfg.setdefault("wpm", float(wpm))
+    f2l = _force_to_language()
+    return SpeechPolicy.fixed(cfg, f2l=f2l) if _POLICY[condition] == "fixed" else SpeechPolicy(cfg, f2l=f2l)
 
 
 def resolve_trial_config(config: Mapping[str, Any] | None) -> dict[str, Any]:
@@ -286,21 +314,10 @@ def run_trial(condition: str, P: float, V: float, seed: int = 0, out: str | os.P
         session.controller.set_estimate_override(float(a.get("P_hat", 0.5)), float(a.get("V_hat", 0.5)))
 
     # Speech.
-    policy = None
-    if _POLICY[condition] is not None:
-        from rgc.language import SpeechPolicy
-
-        f2l = _force_to_language()
+    policy = make_speech_policy(condition, cfg["speech"], int(seed), float(sim["wpm"]))
+    if policy is not None:
         reader = make_reader(participant)  # the learner's own reading of what it hears
-        speech_cfg = dict(cfg["speech"])
-        # The paper has no minimum-impulse threshold (the prototype's adaptive controller used 1 N s;
-        # set speech.min_impulse_Ns = 1.0 for it). docs/simulation.md, "Speech".
-        speech_cfg.setdefault("min_impulse_Ns", 0.0)
-        speech_cfg.setdefault("seed", int(np.random.SeedSequence([int(seed), 11]).generate_state(1, np.uint32)[0]))
-        speech_cfg.setdefault("wpm", float(sim["wpm"]))
-        policy = (SpeechPolicy.fixed(speech_cfg, f2l=f2l) if _POLICY[condition] == "fixed"
-                  else SpeechPolicy(speech_cfg, f2l=f2l))
-        clock = _speech_clock(str(sim["speech_engine"]), float(sim["wpm"]))
+        clock = speech_clock(str(sim["speech_engine"]), float(sim["wpm"]))
 
     info = {
         "condition": condition, "P": int(P) if float(P).is_integer() else float(P),

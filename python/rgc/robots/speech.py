@@ -1,0 +1,77 @@
+"""Speech in a real trial: the simulator's speech policy, driven from the robot loop.
+
+Every ``chunk_s`` of robot time the policy (``rgc.sim.trial.make_speech_policy``: fixed for
+baseline and verbal_only, adaptive for adaptive) decides on the controller's latest verbal rollout
+and (P_hat, V_hat), exactly as between simulation chunks. Rendering and playback take tens of
+milliseconds, far more than a 2 ms period, so a chosen utterance is handed to one background
+thread: it renders it with espeak-ng, plays it on the lab's audio device (when there is one), then
+records the utterance event with its real duration. Until then the loop counts the robot as
+speaking for the duration estimated from the words (``estimate_duration``), so the controller's
+``speaking`` input and the no-overlap rule hold from the first period.
+"""
+from __future__ import annotations
+
+import math
+import queue
+import threading
+from typing import Any, Mapping
+
+from rgc.language import classify, estimate_duration
+
+
+class HardwareSpeech:
+    """Decides in the loop, speaks in a thread. ``writer`` receives the utterance events."""
+
+    def __init__(self, condition: str, speech: Mapping[str, Any], writer, seed: int = 0, engine: str = "auto",
+                 wpm: float = 175.0, chunk_s: float = 0.1, play: bool = True) -> None:
+        from rgc.sim.trial import make_speech_policy, speech_clock
+
+        self.policy = make_speech_policy(condition, speech, seed, wpm)
+        self.clock = speech_clock(engine, wpm) if self.policy is not None else None
+        self.writer, self.chunk_s, self.play, self.wpm = writer, float(chunk_s), bool(play), float(wpm)
+        self._next_decision = 0.0
+        self._speaking_until = -math.inf
+        self._queue: queue.Queue = queue.Queue()
+        self.utterances = 0
+        self._thread = None
+        if self.policy is not None:
+            self._thread = threading.Thread(target=self._speak_loop, name="rgc-speech", daemon=True)
+            self._thread.start()
+
+    def speaking(self, t: float) -> bool:
+        """True while an utterance begun before t [s] (robot time) is still being spoken."""
+        return t < self._speaking_until
+
+    def update(self, t: float, out) -> None:
+        """Called every period with the robot time t [s] and the controller's output."""
+        if self.policy is None or t < self._next_decision:
+            return
+        self._next_decision = t + self.chunk_s
+        profile = out.rollout if out.rollout_valid else None
+        u = self.policy.decide(t, profile, out.rollout_dt if out.rollout_valid else None, out.P_hat, out.V_hat)
+        if u is None:
+            return
+        estimate = estimate_duration(u.text, self.wpm)
+        self.policy.notify_spoken(t, estimate)
+        self._speaking_until = t + estimate
+        self.utterances += 1
+        self._queue.put((t, u))
+
+    def _speak_loop(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            t, u = item
+            seconds = self.clock.seconds(u.text, play=self.play)
+            self._speaking_until = max(self._speaking_until, t + seconds)
+            self.writer.event({"type": "utterance", "onset": t, "duration": seconds, "text": u.text,
+                               "words": int(u.words), "category": u.category or classify(u.text),
+                               "adverb": u.adverb, "direction": u.direction, "engine": self.clock.engine})
+
+    def close(self) -> None:
+        """Let the last utterance finish and stop the thread."""
+        if self._thread is not None:
+            self._queue.put(None)
+            self._thread.join()
+            self._thread = None
