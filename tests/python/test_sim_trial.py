@@ -190,3 +190,25 @@ def test_the_filter_tells_the_regimes_apart():
             V_hat[V].append(r.telemetry["V_hat"].mean())
     assert np.mean(P_hat[1]) > np.mean(P_hat[0])
     assert np.mean(V_hat[1]) > np.mean(V_hat[0])
+
+
+def test_builtin_exercise_is_the_documented_sweep():
+    """App. A.1 on the synthetic demonstration gives back the sweep it was made from: an arc of
+    R = 0.5 m over 45 degrees (0.393 m), one pass of about 5 s, starting where it was placed."""
+    from rgc.sim.exercise import demonstration, sweep
+
+    start = np.array([0.15, -0.45, 0.15])
+    t, x = demonstration(seed=3, start=start)
+    ref = rgc.ReferenceTrajectory.from_cycles(t, x)
+    assert ref.length == pytest.approx(0.5 * np.pi / 4, rel=0.05)
+    assert ref.duration == pytest.approx(5.0, rel=0.1)
+    p0, v0 = ref.evaluate(0.0)
+    # Within 1 cm of where it was placed (from_cycles averages cycles whose neutral rests differ).
+    assert np.linalg.norm(p0 - start) < 0.01 and np.linalg.norm(v0) < 1e-9  # rest-to-rest
+    # Every point of gamma lies within a centimetre of the ideal arc (cycle-to-cycle variation).
+    arc = sweep(np.linspace(0, 1, 2001), 0.5, 45.0, 0.01) + start
+    for s in np.linspace(0, ref.duration, 40):
+        p, _ = ref.evaluate(s)
+        assert np.min(np.linalg.norm(arc - p, axis=1)) < 0.01
+    with pytest.raises(ValueError, match="unknown exercise parameter"):
+        demonstration(radius=0.4)

@@ -51,7 +51,6 @@ def demonstration(seed: int = 0, start=(0.0, 0.0, 0.0), **overrides) -> tuple[np
     rng = np.random.default_rng(seed)
     dt = 1.0 / p["rate_hz"]
     segments = []
-    t0 = 0.0
     for _ in range(int(p["cycles"])):
         amp = 1.0 + p["amplitude_sd"] * rng.standard_normal()
         dur = p["pass_s"] * (1.0 + p["duration_sd"] * rng.standard_normal())
@@ -66,5 +65,5 @@ def demonstration(seed: int = 0, start=(0.0, 0.0, 0.0), **overrides) -> tuple[np
         segments.append(pts)
     x = np.concatenate(segments + [np.zeros((int(round(p["rest_s"] / dt)), 3))])
     x = x + np.asarray(start, dtype=float) + p["noise_m"] * rng.standard_normal(x.shape)
-    t = np.arange(len(x)) * dt + t0
+    t = np.arange(len(x)) * dt
     return t, x

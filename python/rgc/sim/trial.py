@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import copy
 import functools
-import math
 import os
 import tempfile
 import time
