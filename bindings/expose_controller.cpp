@@ -12,6 +12,7 @@
 #include <pybind11/stl.h>
 
 #include "expose.hpp"
+#include "py_arrays.hpp"
 #include "py_trajectory.hpp"
 #include "rgc/controller.hpp"
 #include "rgc/error.hpp"
@@ -23,12 +24,6 @@ namespace {
 
 using RolloutMatrix = Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>;
 
-Vec3 to_vec3_arg(const Eigen::Ref<const VecX>& v, const char* name) {
-  if (v.size() != 3) {
-    throw InvalidArgument(std::string(name) + " must have 3 entries, got " + std::to_string(v.size()));
-  }
-  return Vec3(v[0], v[1], v[2]);
-}
 
 Mat3 to_mat3_arg(const Eigen::Ref<const Eigen::MatrixXd>& A, const char* name) {
   if (A.rows() != 3 || A.cols() != 3) {
@@ -49,7 +44,7 @@ template <typename C>
 void vec3_field(py::class_<C>& cls, const char* name, Vec3 C::*member, const char* doc) {
   cls.def_property(
       name, [member](const C& c) { return Vec3(c.*member); },
-      [member, name](C& c, const Eigen::Ref<const VecX>& v) { c.*member = to_vec3_arg(v, name); }, doc);
+      [member, name](C& c, const Eigen::Ref<const VecX>& v) { c.*member = to_vec3(v, name, false); }, doc);
 }
 
 py::dict output_dict(const ControllerOutput& o) {
@@ -95,9 +90,9 @@ Measurement make_measurement(double dt, const Eigen::Ref<const VecX>& x, const E
                              const Eigen::Ref<const VecX>& F_h, bool speaking) {
   Measurement m;
   m.dt = dt;
-  m.x = to_vec3_arg(x, "x");
-  m.xd = to_vec3_arg(xd, "xd");
-  m.F_h = to_vec3_arg(F_h, "F_h");
+  m.x = to_vec3(x, "x", false);
+  m.xd = to_vec3(xd, "xd", false);
+  m.F_h = to_vec3(F_h, "F_h", false);
   m.speaking = speaking;
   return m;
 }
@@ -217,27 +212,27 @@ RGC_EXPOSE(controller, 20) {
   m.def(
       "variable_admittance_weight",
       [](const Eigen::Ref<const VecX>& PD_p, const Eigen::Ref<const VecX>& F_h, double k) {
-        return variable_admittance_weight(to_vec3_arg(PD_p, "PD_p"), to_vec3_arg(F_h, "F_h"), k);
+        return variable_admittance_weight(to_vec3(PD_p, "PD_p", false), to_vec3(F_h, "F_h", false), k);
       },
       py::arg("PD_p"), py::arg("F_h"), py::arg("k") = 0.02, "A_p = 1 - exp(-k |PD_p - F_h|)");
   m.def(
       "storage_function",
       [](const Eigen::Ref<const VecX>& xd, const Eigen::Ref<const Eigen::MatrixXd>& M, const Eigen::Ref<const VecX>& e,
          const Eigen::Ref<const Eigen::MatrixXd>& K_p) {
-        return storage_function(to_vec3_arg(xd, "xd"), to_mat3_arg(M, "M"), to_vec3_arg(e, "e"), to_mat3_arg(K_p, "K_p"));
+        return storage_function(to_vec3(xd, "xd", false), to_mat3_arg(M, "M"), to_vec3(e, "e", false), to_mat3_arg(K_p, "K_p"));
       },
       py::arg("xd"), py::arg("M"), py::arg("e"), py::arg("K_p"), "Eq. (44) [J]");
 
   py::class_<Admittance>(m, "Admittance", "M xdd + B xd = u (Eq. 2), exact zero-order-hold steps")
       .def(py::init<const AdmittanceParams&>(), py::arg("params") = AdmittanceParams{})
       .def(
-          "reset", [](Admittance& a, const Eigen::Ref<const VecX>& xd) { a.reset(to_vec3_arg(xd, "xd")); },
+          "reset", [](Admittance& a, const Eigen::Ref<const VecX>& xd) { a.reset(to_vec3(xd, "xd", false)); },
           py::arg("xd") = Vec3::Zero().eval())
       .def(
           "step",
           [](Admittance& a, double dt, const Eigen::Ref<const VecX>& u) {
             Vec3 dx;
-            const Vec3 xd = a.step(dt, to_vec3_arg(u, "u"), dx);
+            const Vec3 xd = a.step(dt, to_vec3(u, "u", false), dx);
             return py::make_tuple(xd, dx);
           },
           py::arg("dt"), py::arg("u"), "(velocity [m/s], displacement [m]) after a step of dt [s] under u [N]")
@@ -320,7 +315,7 @@ RGC_EXPOSE(controller, 20) {
             if (!outward) passes.update(c.trajectory().duration());  // turn at full extension
             RolloutMatrix profile(c.params().rollout.samples, 3);
             Vec3 impulse;
-            c.rollout(to_vec3_arg(x, "x"), to_vec3_arg(xd, "xd"), s0, passes, A_p, A_v, profile, impulse);
+            c.rollout(to_vec3(x, "x", false), to_vec3(xd, "xd", false), s0, passes, A_p, A_v, profile, impulse);
             return py::make_tuple(Eigen::MatrixXd(profile), impulse);
           },
           py::arg("x"), py::arg("xd"), py::arg("s0"), py::arg("A_p"), py::arg("A_v"), py::arg("outward") = true,

@@ -8,6 +8,7 @@
 #include <pybind11/stl.h>
 
 #include "expose.hpp"
+#include "py_arrays.hpp"
 #include "rgc/error.hpp"
 #include "rgc/estimator.hpp"
 
@@ -24,10 +25,6 @@ Mat4 to_table(const Eigen::Ref<const Eigen::MatrixXd>& m, const char* name) {
   return m;
 }
 
-Vec3 to_vec3(const Eigen::Ref<const VecX>& v, const char* name) {
-  if (v.size() != 3) throw InvalidArgument(std::string(name) + " must have 3 entries, got " + std::to_string(v.size()));
-  return v;
-}
 
 std::array<ObsVec, kNumComplianceStates> to_means(const std::vector<VecX>& rows) {
   if (rows.size() != kNumComplianceStates) {
@@ -65,11 +62,11 @@ EstimatorInput make_input(const Eigen::Ref<const VecX>& e, const Eigen::Ref<cons
                           const Eigen::Ref<const VecX>& F_h, const Eigen::Ref<const VecX>& U_p_prev,
                           const Eigen::Ref<const VecX>& U_v_prev, bool speaking) {
   EstimatorInput in;
-  in.e = to_vec3(e, "e");
-  in.ed = to_vec3(ed, "ed");
-  in.F_h = to_vec3(F_h, "F_h");
-  in.U_p_prev = to_vec3(U_p_prev, "U_p_prev");
-  in.U_v_prev = to_vec3(U_v_prev, "U_v_prev");
+  in.e = to_vec3(e, "e", false);
+  in.ed = to_vec3(ed, "ed", false);
+  in.F_h = to_vec3(F_h, "F_h", false);
+  in.U_p_prev = to_vec3(U_p_prev, "U_p_prev", false);
+  in.U_v_prev = to_vec3(U_v_prev, "U_v_prev", false);
   in.speaking = speaking;
   return in;
 }

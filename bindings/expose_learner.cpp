@@ -8,6 +8,7 @@
 #include <pybind11/stl.h>
 
 #include "expose.hpp"
+#include "py_arrays.hpp"
 #include "rgc/error.hpp"
 #include "rgc/sim/learner.hpp"
 
@@ -25,10 +26,7 @@ const std::vector<std::string>& learner_param_fields() {
   return f;
 }
 
-rgc::Vec3 to_vec3(const Eigen::Ref<const rgc::VecX>& v, const char* what) {
-  if (v.size() != 3) throw rgc::InvalidArgument(std::string(what) + " must have 3 entries, got " + std::to_string(v.size()));
-  return v;
-}
+using rgc::bindings::to_vec3;
 
 }  // namespace
 
@@ -42,7 +40,7 @@ RGC_EXPOSE(learner, 30) {
   params.def(py::init<>())
       .def_property(
           "bias_m", [](const LearnerParams& p) { return rgc::Vec3(p.bias_m); },
-          [](LearnerParams& p, const Eigen::Ref<const rgc::VecX>& v) { p.bias_m = to_vec3(v, "bias_m"); },
+          [](LearnerParams& p, const Eigen::Ref<const rgc::VecX>& v) { p.bias_m = to_vec3(v, "bias_m", false); },
           "[m] constant offset of the remembered path (3,), base frame")
       .def_readwrite("tempo", &LearnerParams::tempo, "[-] time scaling of the remembered path (> 1 faster)")
       .def_readwrite("drift_sd_m", &LearnerParams::drift_sd_m, "[m] stationary sd of the OU drift per axis")
@@ -157,9 +155,9 @@ RGC_EXPOSE(learner, 30) {
           "step",
           [](SimulatedLearner& l, double dt, const Eigen::Ref<const rgc::VecX>& x, const Eigen::Ref<const rgc::VecX>& xd,
              const py::object& F_h) {
-            const rgc::Vec3 xx = to_vec3(x, "x"), vv = to_vec3(xd, "xd");
+            const rgc::Vec3 xx = to_vec3(x, "x", false), vv = to_vec3(xd, "xd", false);
             rgc::Vec3 f = rgc::Vec3::Zero();
-            if (!F_h.is_none()) f = to_vec3(F_h.cast<rgc::VecX>(), "F_h");
+            if (!F_h.is_none()) f = to_vec3(F_h.cast<rgc::VecX>(), "F_h", false);
             return rgc::Vec3(l.step(dt, xx, vv, f).F_h);
           },
           py::arg("dt"), py::arg("x"), py::arg("xd"), py::arg("F_h") = py::none(),

@@ -11,6 +11,7 @@
 #include <pybind11/stl.h>
 
 #include "expose.hpp"
+#include "py_arrays.hpp"
 #include "py_trajectory.hpp"
 #include "rgc/error.hpp"
 
@@ -27,10 +28,6 @@ Eigen::MatrixX3d to_points(const Eigen::Ref<const Eigen::MatrixXd>& m, const cha
   return m;
 }
 
-Vec3 to_vec3(const Eigen::Ref<const VecX>& v, const char* name) {
-  if (v.size() != 3) throw InvalidArgument(std::string(name) + " must have 3 entries, got " + std::to_string(v.size()));
-  return v;
-}
 
 py::tuple projection_tuple(const Projection& p) { return py::make_tuple(p.s, p.x_ref, p.xd_ref); }
 
@@ -85,7 +82,7 @@ RGC_EXPOSE(trajectory, 10) {
           "from_csv",
           [](const std::string& path, const std::optional<Eigen::Ref<const VecX>>& start) {
             std::optional<Vec3> st;
-            if (start) st = to_vec3(*start, "start");
+            if (start) st = to_vec3(*start, "start", false);
             return PyReferenceTrajectory::make(ReferenceTrajectory::from_csv(path, st));
           },
           py::arg("path"), py::arg("start") = py::none(),
@@ -130,7 +127,7 @@ RGC_EXPOSE(trajectory, 10) {
       .def(
           "project",
           [](PyReferenceTrajectory& r, const Eigen::Ref<const VecX>& x, ProjectionState* state) {
-            const Vec3 xv = to_vec3(x, "x");
+            const Vec3 xv = to_vec3(x, "x", false);
             if (state) return projection_tuple(r.trajectory.project(xv, *state));
             std::lock_guard<std::mutex> lock(r.mutex);
             return projection_tuple(r.trajectory.project(xv, r.state));
@@ -141,7 +138,7 @@ RGC_EXPOSE(trajectory, 10) {
       .def(
           "project_result",
           [](PyReferenceTrajectory& r, const Eigen::Ref<const VecX>& x, ProjectionState* state) {
-            const Vec3 xv = to_vec3(x, "x");
+            const Vec3 xv = to_vec3(x, "x", false);
             if (state) return r.trajectory.project(xv, *state);
             std::lock_guard<std::mutex> lock(r.mutex);
             return r.trajectory.project(xv, r.state);
