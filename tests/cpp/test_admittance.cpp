@@ -9,7 +9,7 @@
 
 #include "rgc/admittance.hpp"
 #include "rgc/error.hpp"
-#include "support/alloc_counter.hpp"
+#include "support/malloc_counter.hpp"
 
 namespace {
 
@@ -103,7 +103,7 @@ TEST(Admittance, SmallAndZeroDt) {
 TEST(Admittance, StepAllocatesNothing) {
   rgc::Admittance a(rgc::AdmittanceParams{});
   Vec3 dx;
-  rgc::test::AllocationCounter count;
+  rgc::test::MallocCounter count;
   for (int k = 0; k < 1000; ++k) a.step(0.001 + 1e-6 * k, Vec3(1, 2, 3), dx);
   EXPECT_EQ(count.allocations(), 0u);
 }

@@ -10,7 +10,7 @@
 
 #include "rgc/controller.hpp"
 #include "rgc/error.hpp"
-#include "support/alloc_counter.hpp"
+#include "support/malloc_counter.hpp"
 
 namespace {
 
@@ -323,7 +323,7 @@ TEST(Controller, StepAllocatesNothing) {
       std::mt19937_64 rng(19);
       for (int k = 0; k < 300; ++k) ms.push_back(near_path(traj, 0.02 * k, rng, 0.001 + 1e-5 * k));
       ms[100].x[0] = NAN;  // the safe path too
-      rgc::test::AllocationCounter count;
+      rgc::test::MallocCounter count;
       for (const auto& m : ms) c.step(m, out);
       c.reset();
       EXPECT_EQ(count.allocations(), 0u) << static_cast<int>(mode);

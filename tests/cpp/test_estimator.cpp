@@ -8,7 +8,7 @@
 
 #include "rgc/error.hpp"
 #include "rgc/estimator.hpp"
-#include "support/alloc_counter.hpp"
+#include "support/malloc_counter.hpp"
 
 using rgc::ComplianceEstimator;
 using rgc::EstimatorInput;
@@ -147,7 +147,7 @@ TEST(Estimator, HotCallsAllocateNothing) {
     std::mt19937 rng(4);
     std::vector<EstimatorInput> inputs;
     for (int k = 0; k < 100; ++k) inputs.push_back(random_input(rng));
-    rgc::test::AllocationCounter count;
+    rgc::test::MallocCounter count;
     double sink = 0.0;
     for (const auto& in : inputs) {
       est.filter_step(0.01, in);    // r = 1

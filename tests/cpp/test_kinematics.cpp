@@ -11,7 +11,7 @@
 
 #include "rgc/error.hpp"
 #include "rgc/kinematics.hpp"
-#include "support/alloc_counter.hpp"
+#include "support/malloc_counter.hpp"
 
 namespace {
 
@@ -202,8 +202,8 @@ TEST_P(BothModels, IkPositionRoundTrips) {
   EXPECT_GE(converged, 190);
 }
 
-TEST(Kinematics, AllocationCounterSeesAllocations) {
-  rgc::test::AllocationCounter count;
+TEST(Kinematics, MallocCounterSeesAllocations) {
+  rgc::test::MallocCounter count;
   std::vector<double> v(16, 1.0);
   volatile double sink = v[3];  // keep the buffer observable so the allocation is not elided
   (void)sink;
@@ -218,7 +218,7 @@ TEST(Kinematics, HotCallsAllocateNothing) {
   Mat4 T;
   rgc::Jacobian6X J(6, 6);
   rgc::Vec6 tw = rgc::Vec6::Constant(0.01);
-  rgc::test::AllocationCounter count;
+  rgc::test::MallocCounter count;
   for (int i = 0; i < 100; ++i) {
     ws.fk_into(q, T);
     ws.jacobian_into(q, J);

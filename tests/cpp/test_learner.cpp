@@ -9,7 +9,7 @@
 #include <vector>
 
 #include "rgc/error.hpp"
-#include "support/alloc_counter.hpp"
+#include "support/malloc_counter.hpp"
 #include "rgc/sim/learner.hpp"
 
 namespace {
@@ -276,14 +276,14 @@ TEST(SimulatedLearner, StepAndHearAllocateNothing) {
   Eigen::Matrix<double, Eigen::Dynamic, 3> prof = Eigen::Matrix<double, Eigen::Dynamic, 3>::Constant(300, 3, 1.0);
   const std::string text = "gently back and up";
   Admittance r{Vec3(path.position_m.row(0).transpose())};
-  rgc::test::AllocationCounter count;
+  rgc::test::MallocCounter count;
   for (int k = 0; k < 5000; ++k) {
     if (k % 400 == 0) l.hear(l.time(), 0.5, text, prof, 0.01);  // also overwrites and truncates
     r.F = l.step(kDt, r.x, r.v, r.F).F_h;
     r.step(r.F, kDt);
   }
   EXPECT_EQ(count.allocations(), 0u);
-  rgc::test::AllocationCounter control;  // the counter does see allocations: heard() makes a vector
+  rgc::test::MallocCounter control;  // the counter does see allocations: heard() makes a vector
   EXPECT_EQ(l.heard().size(), 4u);
   EXPECT_GT(control.allocations(), 0u);
   EXPECT_GT(l.overwritten(), 0);

@@ -9,7 +9,7 @@
 
 #include "rgc/error.hpp"
 #include "rgc/trajectory.hpp"
-#include "support/alloc_counter.hpp"
+#include "support/malloc_counter.hpp"
 
 using rgc::ReferenceTrajectory;
 using rgc::Vec3;
@@ -150,7 +150,7 @@ TEST(Trajectory, WarmStartAndGlobalFallbackAllocationFree) {
   Vec3 a, b, v;
   tr.evaluate(1.0, a, v);
   tr.evaluate(4.2, b, v);
-  rgc::test::AllocationCounter count;
+  rgc::test::MallocCounter count;
   const auto r0 = tr.project(a, st);
   const auto r1 = tr.project(a + Vec3(0.0, 0.0, 0.002), st);
   const auto r2 = tr.project(b, st);  // a jump far outside the local window
@@ -166,7 +166,7 @@ TEST(PassTracker, OutAndBackRepetitions) {
   rgc::PassOptions o;
   o.repetitions = 3;
   rgc::PassTracker tr(2.0, o);
-  rgc::test::AllocationCounter count;
+  rgc::test::MallocCounter count;
   int flips = 0;
   double last_dir = tr.direction(), last_progress = 0.0;
   for (int rep = 0; rep < 3; ++rep) {

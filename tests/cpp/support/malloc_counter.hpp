@@ -1,7 +1,7 @@
 #pragma once
 // A counting malloc (malloc_counter.cpp interposes glibc's malloc, calloc, realloc, memalign,
-// aligned_alloc and posix_memalign for the test executable). Unlike alloc_counter.hpp (operator new
-// only) it also sees Eigen's heap allocations, which go to malloc directly, and KDL's.
+// aligned_alloc and posix_memalign for the test executable). It sees operator new (which
+// calls malloc) and also Eigen's heap allocations, which go to malloc directly, and KDL's.
 //   rgc::test::MallocCounter count;  step(...);  EXPECT_EQ(count.allocations(), 0u);
 #include <cstddef>
 
