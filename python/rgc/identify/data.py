@@ -71,6 +71,15 @@ def _where(path: str, row: int) -> str:
     return f"{path}: row {row} (line {row + 1})"
 
 
+
+def _number_cell(row: list[str], i: int, name: str, path, r: int) -> tuple[float, str]:
+    """The cell of column `name` (index i) in CSV row r as a float, and its text."""
+    cell = row[i].strip() if i < len(row) else ""
+    try:
+        return float(cell), cell
+    except ValueError:
+        raise DataError(f"{_where(path, r)}: column {name}: not a number: {cell!r}") from None
+
 def read_trial(path: str, condition: str, require_annotation: bool | None = None) -> Trial:
     """Read and validate one trial CSV. ``require_annotation`` defaults to ``condition ==
     'combined'``. \\raises DataError naming the file and row at fault."""
@@ -105,12 +114,7 @@ def read_trial(path: str, condition: str, require_annotation: bool | None = None
                 continue  # tolerate blank lines (e.g. a trailing newline)
             values = []
             for name in numeric:
-                i = index[name]
-                cell = row[i].strip() if i < len(row) else ""
-                try:
-                    v = float(cell)
-                except ValueError:
-                    raise DataError(f"{_where(path, r)}: column {name}: not a number: {cell!r}") from None
+                v, cell = _number_cell(row, index[name], name, path, r)
                 if not math.isfinite(v):
                     raise DataError(f"{_where(path, r)}: column {name}: {cell} is not finite (NaN/inf)")
                 values.append(v)
@@ -121,12 +125,7 @@ def read_trial(path: str, condition: str, require_annotation: bool | None = None
             if annotated:
                 pv = []
                 for name in ANNOTATION_COLUMNS:
-                    i = index[name]
-                    cell = row[i].strip() if i < len(row) else ""
-                    try:
-                        v = float(cell)
-                    except ValueError:
-                        raise DataError(f"{_where(path, r)}: column {name}: not a number: {cell!r}") from None
+                    v, cell = _number_cell(row, index[name], name, path, r)
                     if v not in (0.0, 1.0):
                         raise DataError(f"{_where(path, r)}: column {name}: {cell!r} is not 0 or 1")
                     pv.append(int(v))
