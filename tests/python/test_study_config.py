@@ -41,7 +41,15 @@ def test_defaults_are_the_paper_protocol():
     ({"study": 3}, "study: must be a table"),
     ({"analysis": {"ratio_when_no_encouraging": "infinity"}}, "analysis.ratio_when_no_encouraging"),
     ({"analysis": {"timeline_participant": 12}}, "analysis.timeline_participant: must be <= 11"),
-    ({"controller": {"mode": "adaptive"}}, "controller.mode: is set by the study"),
+    ({"controller": {"mode": "adaptive"}}, "controller.mode: must be one of paper, prototype in a study config"),
+    ({"controller": {"mode": "prototype", "defaults": "paper"}}, "controller.mode: = 'prototype' but controller.defaults"),
+    ({"controller": {"defaults": "authors"}}, "controller.defaults: must be one of paper, prototype"),
+    ({"study": {"controller_modes": ["paper", "paper"]}}, "study.controller_modes: lists a mode twice"),
+    ({"study": {"controller_modes": []}}, "study.controller_modes: must be a non-empty list"),
+    ({"study": {"controller_modes": ["authors"]}}, "study.controller_modes: must be one of paper, prototype"),
+    ({"study": {"controller_modes": ["paper"]}, "controller": {"mode": "prototype"}},
+     "study.controller_modes: = ['paper'] but controller.mode = 'prototype'"),
+    ({"study": {"calibrate_estimator": "yes"}}, "study.calibrate_estimator: must be true, false or"),
 ])
 def test_invalid_values_name_the_key(raw, message):
     with pytest.raises(rgc.ConfigError) as exc:
@@ -92,3 +100,27 @@ def test_controller_and_learner_sections_are_checked_by_their_loaders():
         config.resolve({"learner": {"tempo": {"sigma": -1.0}}})
     ok = config.resolve({"controller": {"gains": {"K_p": 57.0}}, "learner": {"tempo": {"sigma": 0.1}}})
     assert ok["controller"] == {"gains": {"K_p": 57.0}}
+
+
+@pytest.mark.parametrize("controller", [{"mode": "prototype"}, {"defaults": "prototype"},
+                                        {"mode": "prototype", "defaults": "prototype"}])
+def test_controller_mode_prototype_is_the_prototype_preset(controller, tmp_path):
+    # `[controller] mode = "prototype"` (issue 18's spelling) and `defaults = "prototype"` are the
+    # same study: the trials get defaults = "prototype" (run_trial sets each condition's own mode),
+    # and the calibration for the paper's features is off unless asked for.
+    cfg = config.resolve({"controller": dict(controller)})
+    assert cfg["controller"] == {"defaults": "prototype"}
+    assert cfg["study"]["controller_modes"] == ["prototype"]
+    assert cfg["study"]["calibrate_estimator"] is False
+    path = tmp_path / "c.toml"
+    config.write(cfg, path)
+    assert config.resolve(config.read_toml(path)) == cfg  # a stored study resumes with the same config
+
+
+def test_paper_mode_is_the_default_and_keeps_its_calibration():
+    for raw in ({}, {"controller": {"mode": "paper"}}, {"study": {"controller_modes": ["paper"]}}):
+        cfg = config.resolve(raw)
+        assert cfg["controller"] == {} and cfg["study"]["controller_modes"] == ["paper"]
+        assert cfg["study"]["calibrate_estimator"] is True
+    explicit = config.resolve({"controller": {"mode": "prototype"}, "study": {"calibrate_estimator": True}})
+    assert explicit["study"]["calibrate_estimator"] is True

@@ -87,3 +87,13 @@ def test_a_config_the_simulator_rejects_stops_the_study(tmp_path):
     with pytest.raises(rgc.ConfigError, match="sim.bogus"):
         run(tmp_path, trial_fn=config_rejecting_trial, analyze=False)
     assert os.listdir(tmp_path / "trials") == []
+
+
+def test_calibration_fits_the_features_the_controller_uses():
+    # Before: a `defaults = "prototype"` study was calibrated for the paper's [e; ed] features and
+    # so ran the prototype with them. The features now come from the controller as it loads.
+    pytest.importorskip("rgc.config")
+    assert runner.estimator_features({}) == "error_vector"
+    assert runner.estimator_features({"defaults": "prototype"}) == "log_norms"
+    assert runner.estimator_features({"defaults": "prototype", "estimator": {"features": "error_vector"}}) == \
+        "error_vector"

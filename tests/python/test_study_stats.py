@@ -71,3 +71,24 @@ def test_participant_values_average_trials():
     idx = stats.CellIndex(pv)
     assert idx.get("adaptive", 0, 0, "position_error").to_dict() == {"p01": 2.0, "p02": 5.0}
     assert idx.get("baseline", 0, 0, "position_error").empty
+
+
+def test_wilcoxon_equals_scipy_with_ties_and_zeros():
+    # The vectorized permutation path (ties or zeros, n <= 13) against scipy.stats.wilcoxon itself,
+    # and the paths scipy takes without ties (exact) and for n > 13 (normal approximation).
+    rng = np.random.default_rng(7)
+    cases = [np.array([0.5, -0.5, 1.0, 1.0, 2.0, -3.0, 0.0, 4.0]),          # ties and a zero
+             np.array([0.0, 0.0, 1.0, 2.0, 3.0]),                           # two zeros
+             np.array([1.0, 1.0, 1.0, -1.0]),                               # all tied
+             rng.normal(size=12),                                           # no ties: exact
+             np.round(rng.normal(size=20), 1)]                             # ties, n > 13
+    for n in (3, 6, 9, 12, 13):
+        for _ in range(8):
+            cases.append(np.round(rng.normal(0.3, 1.0, n), 1))            # rounding makes ties and zeros
+    for d in cases:
+        if not np.any(d != 0):
+            continue
+        ref = st.wilcoxon(d)
+        w, p = stats.wilcoxon(d)
+        assert w == ref.statistic
+        assert p == pytest.approx(float(ref.pvalue), rel=1e-12, abs=0.0), d

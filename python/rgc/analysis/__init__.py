@@ -199,19 +199,29 @@ def analyze(out_dir: str, progress: Callable[[int, int], None] | None = None,
               os.path.join(fig_dir, f"timeline_{c}_P{P}V{V}.png"))
              for (pid, c, P, V, k), (tel, events) in sorted(kept.items(), key=lambda kv: kv[0]) if n_rows(tel)]
     if jobs > 1 and len(tasks) > 1:
-        # Rendering is most of the analysis time: the timelines go to worker processes while this
-        # one draws the summary figures.
+        # Rendering is most of the analysis time: every figure (the three summary figures first,
+        # the slowest) is one task of a pool of worker processes.
         with cf.ProcessPoolExecutor(max_workers=min(jobs, len(tasks))) as pool:
+            summary_jobs = [pool.submit(_figures.summary_figure, pv, fig_dir, i)
+                       for i in range(len(_figures.SUMMARY_SPECS))]
             futures = [pool.submit(_figures.timeline, *t) for t in tasks]
-            summary_figs = _figures.summary_figures(pv, fig_dir)
+            summary_figs = [p for p in (f.result() for f in summary_jobs) if p is not None]
             timelines = [f.result() for f in futures]
     else:
         summary_figs = _figures.summary_figures(pv, fig_dir)
         timelines = [_figures.timeline(*t) for t in tasks]
     summary = _summary(metrics)
-    path = _report.build(out_dir, rows, hyps, summary_figs, timelines, _hyp.ablation_notes(pv), summary,
-                         metrics, cfg)
-    return {"metrics": metrics, "tables": rows, "hypotheses": hyps, "report": path, "summary": summary}
+    res = {"metrics": metrics, "tables": rows, "hypotheses": hyps, "summary": summary, "cfg": cfg,
+           "figures": summary_figs, "timelines": timelines, "ablation_notes": _hyp.ablation_notes(pv)}
+    res["report"] = rewrite_report(out_dir, res)
+    return res
+
+
+def rewrite_report(out_dir: str, res: Mapping[str, Any]) -> str:
+    """Write report.html again from the result of :func:`analyze` (e.g. after the manifest changed),
+    without recomputing tables or figures."""
+    return _report.build(os.fspath(out_dir), res["tables"], res["hypotheses"], res["figures"], res["timelines"],
+                         res["ablation_notes"], res["summary"], res["metrics"], res["cfg"])
 
 
 def report(out_dir: str) -> str:

@@ -147,25 +147,32 @@ def grid_figure(pv, conditions: list[str], metrics: Iterable[str], title: str,
     return fig
 
 
-def summary_figures(pv, fig_dir: str) -> list[str]:
-    """The three summary figures (PNG + SVG); returns the PNG paths written."""
+#: The summary figures: (conditions, metrics, title, file stem, therapist lines).
+_NOTE = "points: participants; marker and bar: mean ± 95% CI"
+SUMMARY_SPECS = (
+    (("verbal_only", "physical_only", "baseline"), TRACKING,
+     f"Study 1: single modality vs combined ({_NOTE})", "study1_modalities", False),
+    (("baseline", "adaptive", "adaptive_oracle", "adaptive_fixed"), TRACKING,
+     f"Study 2: adaptive controller vs baseline, with the ablations ({_NOTE})", "study2_controllers", False),
+    (("verbal_only", "physical_only", "baseline", "adaptive", "adaptive_oracle", "adaptive_fixed"), PATTERNS,
+     "Guidance vs compliance (dashed: the therapist of the observational study)", "guidance_patterns", True),
+)
+
+
+def summary_figure(pv, fig_dir: str, index: int) -> str | None:
+    """Summary figure ``SUMMARY_SPECS[index]`` (PNG + SVG); its PNG path, None when it has no data.
+    One function per figure, so that the analysis can draw them in parallel."""
     pv = pv if isinstance(pv, stats.CellIndex) else stats.CellIndex(pv)
     os.makedirs(fig_dir, exist_ok=True)
-    note = "points: participants; marker and bar: mean ± 95% CI"
-    specs = [
-        (["verbal_only", "physical_only", "baseline"], TRACKING,
-         f"Study 1: single modality vs combined ({note})", "study1_modalities", False),
-        (["baseline", "adaptive", "adaptive_oracle", "adaptive_fixed"], TRACKING,
-         f"Study 2: adaptive controller vs baseline, with the ablations ({note})", "study2_controllers", False),
-        (["verbal_only", "physical_only", "baseline", "adaptive", "adaptive_oracle", "adaptive_fixed"], PATTERNS,
-         "Guidance vs compliance (dashed: the therapist of the observational study)", "guidance_patterns", True),
-    ]
-    paths = []
-    for conditions, metrics, title, stem, therapist in specs:
-        fig = grid_figure(pv, conditions, metrics, title, therapist)
-        if fig is not None:
-            paths.append(save(fig, os.path.join(fig_dir, stem)))
-    return paths
+    conditions, metrics, title, stem, therapist = SUMMARY_SPECS[index]
+    fig = grid_figure(pv, list(conditions), metrics, title, therapist)
+    return None if fig is None else save(fig, os.path.join(fig_dir, stem))
+
+
+def summary_figures(pv, fig_dir: str) -> list[str]:
+    """The three summary figures (PNG + SVG); returns the PNG paths written."""
+    paths = [summary_figure(pv, fig_dir, i) for i in range(len(SUMMARY_SPECS))]
+    return [p for p in paths if p is not None]
 
 
 def _norm(tel, name: str) -> np.ndarray | None:

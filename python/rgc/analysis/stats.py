@@ -94,13 +94,39 @@ def cohens_dz(d: np.ndarray) -> float:
     return float(d.mean()) / sd if sd > 0 else math.nan
 
 
+def _signed_rank_plus(x: np.ndarray, axis: int = -1) -> np.ndarray:
+    """W+ of scipy's signed-rank statistic (zero differences dropped) along ``axis``, vectorized:
+    the sum of the average ranks of |x| among the non-zero values, over the positive x. Zeros are
+    the smallest |x|, so a non-zero value's rank among the non-zero ones is its rank among all
+    minus the number of zeros. Half-integers summed: the same floats as scipy's own statistic."""
+    x = np.moveaxis(np.asarray(x, dtype=float), axis, -1)
+    zeros = np.count_nonzero(x == 0, axis=-1)[..., None]
+    ranks = _st.rankdata(np.abs(x), axis=-1) - zeros
+    return np.sum((x > 0) * ranks, axis=-1)
+
+
 def wilcoxon(d: np.ndarray) -> tuple[float, float]:
     """Two-tailed Wilcoxon signed-rank test of d against 0 (scipy.stats.wilcoxon, zero
-    differences dropped, its default): (W, p); NaN when fewer than one non-zero difference."""
+    differences dropped, its default): (W, p); NaN when fewer than one non-zero difference.
+
+    Where scipy's ``method="auto"`` runs its exact permutation test (ties or zero differences
+    and n <= 13), the same ``scipy.stats.permutation_test`` runs here with a vectorized
+    statistic: scipy's own applies its statistic to each of the 2^n sign flips in a Python loop
+    (20 s of the 41 s analysis of the default study, measured with cProfile). Same null
+    distribution, same observed value, same comparison, so the same p
+    (tests/python/test_study_stats.py compares it with scipy.stats.wilcoxon)."""
+    d = np.asarray(d, dtype=float)
     if d.size < 2 or not np.any(d != 0):
         return math.nan, math.nan
-    res = _st.wilcoxon(d)
-    return float(res.statistic), float(res.pvalue)
+    nonzero = np.abs(d[d != 0])
+    ties_or_zeros = nonzero.size < d.size or np.unique(nonzero).size < nonzero.size
+    if not ties_or_zeros or d.size > 13:
+        res = _st.wilcoxon(d)
+        return float(res.statistic), float(res.pvalue)
+    statistic = float(_st.wilcoxon(d, method="asymptotic").statistic)  # min(W+, W-), as scipy reports it
+    p = _st.permutation_test((d,), _signed_rank_plus, permutation_type="samples", vectorized=True,
+                             alternative="two-sided", axis=-1).pvalue
+    return statistic, float(p)
 
 
 def diff_ci(d: np.ndarray) -> tuple[float, float, float]:

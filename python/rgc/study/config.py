@@ -5,8 +5,10 @@ A study config has these sections (every one optional; docs/study.md lists every
 ``[study]``      the protocol: participants, trials per cell, seed, conditions, regimes, the fixed
                  channel of the single-modality conditions, repetitions, time limit, jobs,
                  ablations, telemetry decimation, condition order.
-``[controller]`` controller parameters, passed to :func:`rgc.config.load_controller_params`
-                 (the ``mode`` is set per condition by the study, so it may not be given here).
+``[controller]`` controller parameters, passed to :func:`rgc.config.load_controller_params`.
+                 Its ``mode`` is the study's paper / prototype switch (``"paper"`` or
+                 ``"prototype"``, the same as ``defaults``): the controller's own mode (adaptive,
+                 baseline, ...) is set per condition by the study.
 ``[learner]``    overrides of the learner population, passed to
                  :func:`rgc.sim.population.sample_participants` as ``population``.
 ``[speech]``, ``[language]``  passed to the speech policy / language layer unchanged.
@@ -44,6 +46,8 @@ ALL_REGIMES = ((0, 0), (0, 1), (1, 0), (1, 1))
 RATIO_RULES = ("divide_by_one", "undefined")
 ORDER_RULES = ("balanced_latin_square", "as_listed")
 TELEMETRY_OPTIONS = ("full", "decimated", "none")
+#: The controller presets a study can run (docs/controller.md, "Paper mode and prototype mode").
+CONTROLLER_MODES = ("paper", "prototype")
 
 DEFAULTS: dict[str, dict[str, Any]] = {
     "study": {
@@ -64,7 +68,10 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "telemetry_decimation": 5,     # keep every k-th control tick in the telemetry
         "telemetry": "decimated",      # full (every tick) | decimated | none (docs/telemetry.md, sizes)
         "order": "balanced_latin_square",
-        "calibrate_estimator": True,   # fit the filter's Gaussians on simulated annotated trials (A.5)
+        "calibrate_estimator": "auto", # fit the filter's Gaussians on simulated annotated trials (A.5);
+                                       #     auto = true in paper mode, false in prototype mode
+        "controller_modes": None,      # ["paper"], ["prototype"] or both (side by side); None = the
+                                       #     one given by controller.mode / defaults, else paper
         "calibration_participants": 4, # calibration learners (own seed, not study participants)
     },
     "controller": {},
@@ -167,8 +174,8 @@ def _validate_study(s: dict) -> None:
     s["telemetry_decimation"] = _int("study.telemetry_decimation", s["telemetry_decimation"], lo=1)
     s["telemetry"] = _choice("study.telemetry", s["telemetry"], TELEMETRY_OPTIONS)
     s["order"] = _choice("study.order", s["order"], ORDER_RULES)
-    if not isinstance(s["calibrate_estimator"], bool):
-        raise _err("study.calibrate_estimator", f"must be true or false, got {s['calibrate_estimator']!r}")
+    if not isinstance(s["calibrate_estimator"], bool) and s["calibrate_estimator"] != "auto":
+        raise _err("study.calibrate_estimator", f"must be true, false or \"auto\", got {s['calibrate_estimator']!r}")
     s["calibration_participants"] = _int("study.calibration_participants", s["calibration_participants"], lo=1)
 
 
@@ -177,6 +184,62 @@ def _validate_analysis(a: dict, participants: int) -> None:
                                              a["ratio_when_no_encouraging"], RATIO_RULES)
     a["timeline_participant"] = _int("analysis.timeline_participant", a["timeline_participant"],
                                      lo=0, hi=participants - 1)
+
+
+def _resolve_controller_modes(cfg: dict) -> None:
+    """The paper / prototype switch: ``[controller] mode`` (or ``defaults``) and ``[study]
+    controller_modes``, made consistent. Afterwards ``controller_modes`` is a list of modes,
+    ``[controller]`` has no ``mode``, and a prototype-only study has ``defaults = "prototype"``.
+    ``calibrate_estimator = "auto"`` becomes a bool when the study runs one mode (true in paper
+    mode, false in prototype mode: the prototype's Gaussians are the authors' own constants for
+    its own features, docs/study.md "Paper mode and prototype mode")."""
+    c, s = cfg["controller"], cfg["study"]
+    mode = c.pop("mode", None)
+    if mode is not None and mode not in CONTROLLER_MODES:
+        raise _err("controller.mode", f"must be one of {', '.join(CONTROLLER_MODES)} in a study config, got "
+                   f"{mode!r} (the controller's own mode, adaptive, baseline, ..., is set by each condition)")
+    defaults = c.get("defaults")
+    if defaults is not None and defaults not in CONTROLLER_MODES:
+        raise _err("controller.defaults", f"must be one of {', '.join(CONTROLLER_MODES)}, got {defaults!r}")
+    if mode is not None and defaults is not None and mode != defaults:
+        raise _err("controller.mode", f"= {mode!r} but controller.defaults = {defaults!r}; give one of them")
+    preset = mode if mode is not None else defaults
+    modes = s["controller_modes"]
+    if modes is None:
+        modes = [preset or "paper"]
+    if not isinstance(modes, list) or not modes:
+        raise _err("study.controller_modes", f"must be a non-empty list of {', '.join(CONTROLLER_MODES)}, "
+                   f"got {modes!r}")
+    for m in modes:
+        _choice("study.controller_modes", m, CONTROLLER_MODES)
+    if len(set(modes)) != len(modes):
+        raise _err("study.controller_modes", f"lists a mode twice: {modes}")
+    modes = [m for m in CONTROLLER_MODES if m in modes]
+    if len(modes) > 1:
+        raise _err("study.controller_modes", "one mode per study in this version of rgc; run the study once per mode")
+    if preset is not None and modes != [preset]:
+        raise _err("study.controller_modes", f"= {modes} but controller.{'mode' if mode is not None else 'defaults'} "
+                   f"= {preset!r}; to run several modes side by side leave controller.mode and "
+                   "controller.defaults out (each mode's study sets them)")
+    if modes == ["prototype"]:
+        c["defaults"] = "prototype"
+    s["controller_modes"] = modes
+    if len(modes) == 1 and s["calibrate_estimator"] == "auto":
+        s["calibrate_estimator"] = modes[0] == "paper"
+
+
+def mode_config(cfg: Mapping[str, Any], mode: str) -> dict:
+    """The resolved config of the one-mode study ``mode`` of a (side-by-side) study config."""
+    if mode not in cfg["study"]["controller_modes"]:
+        raise _err("study.controller_modes", f"does not list {mode!r}")
+    out = copy.deepcopy(dict(cfg))
+    out["study"]["controller_modes"] = [mode]
+    out["controller"].pop("defaults", None)
+    if mode == "prototype":
+        out["controller"]["defaults"] = "prototype"
+    if out["study"]["calibrate_estimator"] == "auto":
+        out["study"]["calibrate_estimator"] = mode == "paper"
+    return out
 
 
 def _validate_controller(c: dict) -> None:
@@ -231,6 +294,7 @@ def resolve(raw: Mapping[str, Any] | None = None, *, validate_components: bool =
                 raise _err(f"{section}.{key}", f"unknown key (known: {', '.join(DEFAULTS[section])})")
             cfg[section][key] = v
     _validate_study(cfg["study"])
+    _resolve_controller_modes(cfg)
     _validate_analysis(cfg["analysis"], cfg["study"]["participants"])
     if validate_components:
         _validate_controller(cfg["controller"])

@@ -127,6 +127,16 @@ def _check_same_study(out_dir: str, cfg: Mapping[str, Any]) -> None:
 CALIBRATION_FILE = "estimator_calibration.json"
 
 
+def estimator_features(controller: Mapping[str, Any]) -> str:
+    """The observation features (``error_vector`` | ``log_norms``) of the controller section as it
+    loads, preset included: a calibration fits the features the controller will use (before, a
+    ``defaults = "prototype"`` study was calibrated for the paper's [e; ed] and so ran the
+    prototype with the paper's features)."""
+    from rgc.config import dump_controller_params, load_controller_params
+
+    return str(dump_controller_params(load_controller_params(copy.deepcopy(dict(controller))))["estimator"]["features"])
+
+
 def with_calibrated_estimator(cfg: Mapping[str, Any], out_dir: str, progress: bool = True) -> Mapping[str, Any]:
     """The config with the compliance filter's observation model fitted on simulated annotated
     trials (rgc.sim.calibrate_estimator, App. A.5), unless ``[study] calibrate_estimator`` is false or
@@ -134,7 +144,7 @@ def with_calibrated_estimator(cfg: Mapping[str, Any], out_dir: str, progress: bo
     The fit is stored in DIR/estimator_calibration.json and reused when the study is resumed."""
     s = cfg["study"]
     est = dict((cfg.get("controller") or {}).get("estimator") or {})
-    if not s["calibrate_estimator"] or ("mean" in est and "covariance" in est):
+    if s["calibrate_estimator"] is not True or ("mean" in est and "covariance" in est):
         return cfg
     path = os.path.join(out_dir, CALIBRATION_FILE)
     if os.path.exists(path):
@@ -150,7 +160,7 @@ def with_calibrated_estimator(cfg: Mapping[str, Any], out_dir: str, progress: bo
                          "telemetry_decimation": s["telemetry_decimation"]}
         fit = calibrate_estimator(base, participants=n, seed=int(s["seed"]) + 1_000_003,
                                   population=cfg.get("learner") or None,
-                                  features=est.get("features", "error_vector"),
+                                  features=estimator_features(cfg.get("controller") or {}),
                                   progress=lambda done, total: bar.update(done))
         write_json_atomic(path, fit)
     out = copy.deepcopy(dict(cfg))
@@ -247,16 +257,17 @@ def run_study(cfg: Mapping[str, Any], out_dir: str, *, jobs: int | None = None,
         "trials_wall_s": round(time.perf_counter() - started, 3),
     }
     write_json_atomic(os.path.join(out_dir, "manifest.json"), manifest)
+    result = None
     if analyze and len(failed) < len(specs):
         from rgc import analysis
 
         t0 = time.perf_counter()
-        analysis.analyze(out_dir, progress=Progress("analysis", 0, enabled=progress).update)
+        result = analysis.analyze(out_dir, progress=Progress("analysis", 0, enabled=progress).update)
         manifest["analysis_wall_s"] = round(time.perf_counter() - t0, 3)
     manifest["wall_s"] = round(time.perf_counter() - started, 3)
     write_json_atomic(os.path.join(out_dir, "manifest.json"), manifest)
-    if analyze and len(failed) < len(specs):
+    if result is not None:
         from rgc import analysis
 
-        analysis.report(out_dir)  # again, so that the report shows the final manifest
+        analysis.rewrite_report(out_dir, result)  # again, so that the report shows the final manifest
     return manifest
