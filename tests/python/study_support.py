@@ -84,3 +84,22 @@ def config_rejecting_trial(condition, P, V, seed=0, out=None, config=None):
     import rgc
 
     raise rgc.ConfigError("sim.bogus: unknown key")
+
+
+def mode_trial(condition, P, V, seed=0, out=None, config=None):
+    """synthetic_trial whose errors are 1.5 times as large when the controller section asks for the
+    prototype preset (``defaults = "prototype"``): a known difference between the two modes. The
+    controller section it received is kept in trial.json."""
+    prototype = ((config or {}).get("controller") or {}).get("defaults") == "prototype"
+    rng = np.random.default_rng(seed)
+    scale = 0.02 * (1.5 - 0.4 * P - 0.4 * V) * (1.5 if prototype else 1.0)
+    frame = telemetry_frame(300, rng, scale)
+    if out is not None:
+        write_arrows(os.path.join(out, "telemetry.arrows"), frame)
+        with open(os.path.join(out, "events.jsonl"), "w") as f:
+            f.write("")
+        with open(os.path.join(out, "trial.json"), "w") as f:
+            json.dump({"condition": condition, "P": P, "V": V, "seed": seed, "backend": "synthetic",
+                       "phase": "completed" if P else "time_limit",
+                       "controller": (config or {}).get("controller")}, f)
+    return SimpleNamespace(telemetry=frame, events=[], completed=bool(P), duration=3.0)

@@ -97,3 +97,69 @@ def test_calibration_fits_the_features_the_controller_uses():
     assert runner.estimator_features({"defaults": "prototype"}) == "log_norms"
     assert runner.estimator_features({"defaults": "prototype", "estimator": {"features": "error_vector"}}) == \
         "error_vector"
+
+
+def test_paper_and_prototype_side_by_side(tmp_path):
+    # [study] controller_modes = ["paper", "prototype"]: one complete study per mode in DIR/<mode>/
+    # with the same trials and seeds, the prototype's trials given defaults = "prototype", and a
+    # comparison whose numbers follow from the test double (prototype errors 1.5 times the paper's).
+    import re
+
+    from rgc.analysis import compare
+
+    from study_support import mode_trial
+
+    raw = {"study": {"participants": 3, "conditions": ["baseline", "adaptive"], "regimes": [[0, 0], [1, 1]],
+                     "ablations": [], "controller_modes": ["paper", "prototype"]}}
+    m = run(tmp_path, raw=raw, trial_fn=mode_trial)
+    assert m["controller_modes"] == ["paper", "prototype"] and m["trials"] == 2 * 12 and m["trials_run"] == 24
+    for mode in ("paper", "prototype"):
+        for name in ("config.toml", "metrics.csv", "tables.csv", "hypotheses.json", "report.html"):
+            assert (tmp_path / mode / name).is_file(), (mode, name)
+    paper = json.loads((tmp_path / "paper" / "trials" / "p02_adaptive_P0V0_t0" / "trial.json").read_text())
+    proto = json.loads((tmp_path / "prototype" / "trials" / "p02_adaptive_P0V0_t0" / "trial.json").read_text())
+    assert paper["seed"] == proto["seed"]
+    assert "defaults" not in (paper["controller"] or {}) and proto["controller"]["defaults"] == "prototype"
+    sub = config.resolve(config.read_toml(tmp_path / "prototype" / "config.toml"))
+    assert sub["study"]["controller_modes"] == ["prototype"] and sub["study"]["calibrate_estimator"] is False
+    rows = pd.read_csv(tmp_path / "comparison.csv")
+    pe = rows[rows["metric"] == "position_error"]
+    assert len(pe) == 4 and (pe["change_pct"] - 50.0).abs().max() < 1e-9  # |e| scales with the noise
+    done = rows[rows["metric"] == "completed"].set_index(["condition", "P", "V"])["mean_a"]
+    assert done[("adaptive", 0, 0)] == 0.0 and done[("adaptive", 1, 1)] == 1.0
+    html = (tmp_path / "report.html").read_text()
+    assert "paper vs prototype mode" in html and "paper/report.html" in html and "prototype/report.html" in html
+    assert html.count("H1") >= 1 and "time limit" in html
+    assert set(re.findall(r'src="([^"]+)"', html)) >= {f"{mo}/figures/study2_controllers.png"
+                                                        for mo in ("paper", "prototype")}
+    assert compare.mode_folders(str(tmp_path)) == {mo: str(tmp_path / mo) for mo in ("paper", "prototype")}
+    from chromium_support import Chromium, chromium_binary
+
+    if chromium_binary() is not None:  # the page as a browser renders it: no errors, every figure loads
+        with Chromium() as c:
+            c.open(tmp_path / "report.html")
+            imgs = c.evaluate("Array.from(document.images).map(i => [i.getAttribute('src'), i.naturalWidth])")
+            problems = c.problems()
+        assert problems == [] and len(imgs) == 6 and all(w > 0 for _, w in imgs), (problems, imgs)
+    again = run(tmp_path, raw=raw, trial_fn=mode_trial)  # resumed: every trial kept
+    assert again["trials_run"] == 0 and again["trials_reused"] == 24
+    with pytest.raises(rgc.ConfigError, match="study.controller_modes"):  # one mode is another study
+        run(tmp_path, raw={**raw, "study": {**raw["study"], "controller_modes": ["paper"]}}, trial_fn=mode_trial)
+
+
+def test_outcomes_count_how_trials_ended(tmp_path):
+    import importlib
+
+    report = importlib.import_module("rgc.analysis.report")
+    from study_support import mode_trial
+
+    raw = {"study": {"participants": 2, "conditions": ["adaptive"], "regimes": [[0, 0], [1, 1]], "ablations": []}}
+    run(tmp_path, raw=raw, trial_fn=mode_trial)
+    metrics = pd.read_csv(tmp_path / "metrics.csv")
+    t = report.outcomes_table(metrics, report.trial_phases(str(tmp_path))).set_index(["condition", "P", "V"])
+    assert t.loc[("adaptive", 0, 0), ["trials", "completed", "time_limit", "stalled_end", "other_end"]].tolist() == \
+        [2, 0, 2, 0, 0]
+    assert t.loc[("adaptive", 1, 1), ["completed", "time_limit"]].tolist() == [2, 0]
+    unknown = report.outcomes_table(metrics)  # phases not given: not recorded
+    assert (unknown["time_limit"] == -1).all()
+    assert "time limit" in (tmp_path / "report.html").read_text()

@@ -183,6 +183,13 @@ def analyze(out_dir: str, progress: Callable[[int, int], None] | None = None,
     """
     out_dir = os.fspath(out_dir)
     cfg = _study_config(out_dir)
+    if len(cfg["study"]["controller_modes"]) > 1:  # side by side: each mode's study, then the comparison
+        from . import compare
+
+        results = {m: analyze(d, progress, jobs) for m, d in compare.mode_folders(out_dir).items()}
+        path = compare.write(out_dir)
+        return {"summary": {"trials": sum(r["summary"]["trials"] for r in results.values())}, "report": path,
+                "modes": results}
     keys = _timeline_keys(cfg)
     metrics, kept = collect_metrics(out_dir, cfg, progress, keep=keys)
     if metrics.empty:
@@ -228,6 +235,12 @@ def report(out_dir: str) -> str:
     """Rebuild report.html (and tables, hypotheses) from DIR/metrics.csv and DIR/figures."""
     out_dir = os.fspath(out_dir)
     cfg = _study_config(out_dir)
+    if len(cfg["study"]["controller_modes"]) > 1:  # side by side: each mode's report, then the comparison
+        from . import compare
+
+        for d in compare.mode_folders(out_dir).values():
+            report(d)
+        return compare.write(out_dir)
     mpath = os.path.join(out_dir, "metrics.csv")
     if not os.path.exists(mpath):
         raise rgc.ConfigError(f"{out_dir}: no metrics.csv; run `rgc-study analyze {out_dir}` first")

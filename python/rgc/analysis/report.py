@@ -78,9 +78,32 @@ def hypotheses_html(hyps: list[Mapping[str, Any]]) -> str:
     return "\n".join(out)
 
 
-def outcomes_table(metrics: pd.DataFrame | None) -> pd.DataFrame:
-    """Per (condition, P, V): trials, completed, incomplete, stalled (-1: not recorded), mean progress."""
-    cols = ["condition", "P", "V", "trials", "completed", "incomplete", "stalled", "progress"]
+#: How a trial ended (trial.json ``phase``) -> the outcome column it is counted in.
+END_COLUMNS = {"completed": "completed", "time_limit": "time_limit", "stalled": "stalled_end"}
+
+
+def trial_phases(out_dir: str) -> dict[tuple[str, str, int, int, int], str]:
+    """(participant, condition, P, V, trial) -> how the trial ended (trial.json ``phase``:
+    completed, time_limit, stalled, protective_stop, ...), for every finished trial of DIR."""
+    root = os.path.join(out_dir, "trials")
+    out = {}
+    if not os.path.isdir(root):
+        return out
+    for name in sorted(os.listdir(root)):
+        info = read_trial_info(os.path.join(root, name))
+        if info and info.get("status") == "finished" and info.get("phase") is not None:
+            out[(str(info["participant"]), str(info["condition"]), int(info["P"]), int(info["V"]),
+                 int(info["trial"]))] = str(info["phase"])
+    return out
+
+
+def outcomes_table(metrics: pd.DataFrame | None, phases: Mapping[tuple, str] | None = None) -> pd.DataFrame:
+    """Per (condition, P, V): trials, completed, incomplete, stalled (-1: not recorded), mean progress,
+    and, from ``phases`` (:func:`trial_phases`), how the trials ended: ``time_limit``,
+    ``stalled_end`` (ended by the stall detector) and ``other_end`` (protective stop, ...); -1 where
+    the phase is not recorded."""
+    cols = ["condition", "P", "V", "trials", "completed", "incomplete", "stalled", "progress",
+            "time_limit", "stalled_end", "other_end"]
     if metrics is None or metrics.empty:
         return pd.DataFrame(columns=cols)
     key = ["participant", "condition", "P", "V", "trial"]
@@ -90,35 +113,53 @@ def outcomes_table(metrics: pd.DataFrame | None) -> pd.DataFrame:
         if c not in wide:
             wide[c] = math.nan
     rows = []
+    phases = phases or {}
     for (c, P, V), g in wide.groupby(["condition", "P", "V"]):
         stalled = g["stalled"]
+        ends = [phases.get((str(r.participant), str(c), int(P), int(V), int(r.trial)))
+                for r in g.itertuples(index=False)]
+        known = all(e is not None for e in ends)
+        count = {col: (sum(1 for e in ends if e == ph) if known else -1) for ph, col in END_COLUMNS.items()
+                 if col != "completed"}
+        count["other_end"] = sum(1 for e in ends if e not in END_COLUMNS) if known else -1
         rows.append({"condition": c, "P": int(P), "V": int(V), "trials": len(g),
                      "completed": int((g["completed"] == 1).sum()), "incomplete": int((g["completed"] != 1).sum()),
                      "stalled": int((stalled > 0).sum()) if stalled.notna().any() else -1,
-                     "progress": float(g["progress"].mean()) if g["progress"].notna().any() else math.nan})
+                     "progress": float(g["progress"].mean()) if g["progress"].notna().any() else math.nan,
+                     **count})
     out = pd.DataFrame(rows, columns=cols)
     out["k"] = out["condition"].map({c: i for i, c in enumerate(ORDER)})
     return out.sort_values(["k", "P", "V"]).drop(columns="k")
 
 
-def outcomes_html(metrics: pd.DataFrame | None) -> str:
-    """Trial outcomes per cell (completed, incomplete, stalled, mean progress)."""
-    t = outcomes_table(metrics)
+def outcomes_html(metrics: pd.DataFrame | None, phases: Mapping[tuple, str] | None = None) -> str:
+    """Trial outcomes per cell: completed, incomplete by how the trial ended (time limit, stalled,
+    other), stalled at any time, mean progress."""
+    t = outcomes_table(metrics, phases)
     if t.empty:
         return ""
     rows = []
+    nr = lambda v: "not recorded" if v < 0 else str(int(v))  # noqa: E731
     for r in t.itertuples(index=False):
         flagged = r.incomplete or r.stalled > 0
         rows.append(f"<tr{' class=flagged' if flagged else ''}><td>{escape(r.condition)}</td><td>({r.P},{r.V})</td>"
                     f"<td>{r.trials}</td><td>{r.completed}</td><td>{r.incomplete}</td>"
-                    f"<td>{'not recorded' if r.stalled < 0 else int(r.stalled)}</td>"
+                    f"<td>{nr(r.time_limit)}</td><td>{nr(r.stalled_end)}</td><td>{nr(r.other_end)}</td>"
+                    f"<td>{nr(r.stalled)}</td>"
                     f"<td>{'–' if not math.isfinite(r.progress) else f'{100 * r.progress:.0f}%'}</td></tr>")
     return ("<p class='small'>Completed: every repetition done before the time limit. Incomplete: "
-            "time limit, stall or protective stop (their completion time is censored: counted, not "
-            "averaged). Progress: mean over the cell's trials of the fraction of the exercise done at "
-            "the end. Shaded cells are marked † / ‡ in the tables and hollow in the figures.</p>"
-            "<table><thead><tr><th>Condition</th><th>Regime (P,V)</th><th>trials</th><th>completed</th>"
-            "<th>incomplete</th><th>stalled</th><th>mean progress</th></tr></thead><tbody>"
+            "the trial did not complete (its completion time is censored: counted, not averaged), by "
+            "how it ended (trial.json <code>phase</code>): it reached the time limit, the controller's "
+            "stall detector ended it (stalled), or it ended otherwise (protective stop). Stalled at any "
+            "time: telemetry <code>stalled</code> was 1 at some point or the trial ended stalled. "
+            "Progress: mean over the cell's trials of the fraction of the exercise done at the end "
+            "(telemetry <code>progress</code>; <code>learner_progress_m</code> and "
+            "<code>learner_confidence</code> in the telemetry show why a learner was slow). Shaded "
+            "cells are marked † / ‡ in the tables and hollow in the figures.</p>"
+            "<table><thead><tr><th rowspan='2'>Condition</th><th rowspan='2'>Regime (P,V)</th>"
+            "<th rowspan='2'>trials</th><th rowspan='2'>completed</th><th colspan='4'>not completed</th>"
+            "<th rowspan='2'>stalled at any time</th><th rowspan='2'>mean progress</th></tr>"
+            "<tr><th>all</th><th>time limit</th><th>stalled</th><th>other</th></tr></thead><tbody>"
             + "".join(rows) + "</tbody></table>")
 
 
@@ -317,7 +358,7 @@ def build(out_dir: str, table_rows: pd.DataFrame, hyps: list[Mapping[str, Any]],
         "<ul>" + "".join(f"<li>{escape(n)}</li>" for n in ablation_notes) + "</ul>"
         if ablation_notes else "<p>No ablation conditions in this study.</p>",
         "<h2>Trial outcomes per cell</h2>",
-        outcomes_html(metrics),
+        outcomes_html(metrics, trial_phases(out_dir)),
         "<h2>Compliance estimate: confusion matrix</h2>",
         confusion_html(metrics),
         "<h2>Tables</h2>",

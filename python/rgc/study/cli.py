@@ -241,13 +241,16 @@ def _require_speech_engine(cfg: dict, speech: str | None) -> None:
 
 def _print_verdicts(out_dir: str) -> None:
     from rgc.analysis import load_hypotheses
+    from rgc.analysis.compare import mode_folders
 
-    try:
-        hyps = load_hypotheses(out_dir)
-    except OSError:
-        return
-    for h in hyps:
-        print(f"{h['id']} {h['verdict']}: {h['statement']}")
+    modes = mode_folders(out_dir)  # a side-by-side study: each mode's verdicts
+    for prefix, folder in ([(f"{m}: ", d) for m, d in modes.items()] if modes else [("", out_dir)]):
+        try:
+            hyps = load_hypotheses(folder)
+        except OSError:
+            continue
+        for h in hyps:
+            print(f"{prefix}{h['id']} {h['verdict']}: {h['statement']}")
 
 
 def _study_trial(args):
@@ -366,8 +369,7 @@ def cmd_analyze(args) -> int:
     with _study_writer(args.dir):
         res = analysis.analyze(args.dir, progress=Progress("analysis", 0, enabled=not args.quiet).update)
     print(f"analysed {res['summary']['trials']} trials in {time.perf_counter() - t0:.1f} s -> {res['report']}")
-    for h in res["hypotheses"]:
-        print(f"{h['id']} {h['verdict']}: {h['statement']}")
+    _print_verdicts(args.dir)
     return 0
 
 

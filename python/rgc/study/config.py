@@ -215,8 +215,6 @@ def _resolve_controller_modes(cfg: dict) -> None:
     if len(set(modes)) != len(modes):
         raise _err("study.controller_modes", f"lists a mode twice: {modes}")
     modes = [m for m in CONTROLLER_MODES if m in modes]
-    if len(modes) > 1:
-        raise _err("study.controller_modes", "one mode per study in this version of rgc; run the study once per mode")
     if preset is not None and modes != [preset]:
         raise _err("study.controller_modes", f"= {modes} but controller.{'mode' if mode is not None else 'defaults'} "
                    f"= {preset!r}; to run several modes side by side leave controller.mode and "
@@ -425,6 +423,10 @@ def check_simulator_sections(cfg: Mapping[str, Any]) -> None:
         from rgc.sim import run_trial
         from rgc.sim.population import sample_participants
     except ModuleNotFoundError:  # the simulator is not part of this installation
+        return
+    if len(cfg["study"]["controller_modes"]) > 1:  # side by side: each mode's controller
+        for mode in cfg["study"]["controller_modes"]:
+            check_simulator_sections(mode_config(cfg, mode))
         return
     s = cfg["study"]
     probes: dict[str, str] = {}

@@ -185,6 +185,9 @@ def run_study(cfg: Mapping[str, Any], out_dir: str, *, jobs: int | None = None,
     Trials that raise, or whose worker died twice, are reported in the manifest (``failed``) and
     left unfinished, so a later run retries them; dead workers are listed in ``worker_losses``.
     """
+    if len(cfg["study"]["controller_modes"]) > 1:
+        return run_side_by_side(cfg, out_dir, jobs=jobs, scheduler=scheduler, trial_fn=trial_fn,
+                                participants_fn=participants_fn, progress=progress, analyze=analyze)
     started = time.perf_counter()
     started_utc = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
     s = cfg["study"]
@@ -270,4 +273,43 @@ def run_study(cfg: Mapping[str, Any], out_dir: str, *, jobs: int | None = None,
         from rgc import analysis
 
         analysis.rewrite_report(out_dir, result)  # again, so that the report shows the final manifest
+    return manifest
+
+
+def run_side_by_side(cfg: Mapping[str, Any], out_dir: str, **kwargs) -> dict:
+    """``study.controller_modes`` with more than one mode: one complete study per mode in
+    ``DIR/<mode>/`` (the same participants, trials and seeds; its own calibration, tables, figures
+    and report), then ``DIR/report.html`` comparing them (rgc.analysis.compare). Returns the
+    combined manifest (``DIR/manifest.json``): the totals and each mode's manifest."""
+    started = time.perf_counter()
+    os.makedirs(out_dir, exist_ok=True)
+    _check_same_study(out_dir, cfg)
+    study_config.write(cfg, os.path.join(out_dir, "config.toml"))
+    analyze = kwargs.pop("analyze", True)
+    modes = list(cfg["study"]["controller_modes"])
+    manifests = {}
+    for mode in modes:
+        manifests[mode] = run_study(study_config.mode_config(cfg, mode), os.path.join(out_dir, mode),
+                                    analyze=analyze, **kwargs)
+    first = manifests[modes[0]]
+    manifest = {
+        "controller_modes": modes,
+        "rgc_version": rgc.__version__, "python": platform.python_version(), "numpy": np.__version__,
+        "platform": platform.platform(), "git_describe": git_describe(), "provenance": first.get("provenance"),
+        "command": " ".join(sys.argv), "seed": cfg["study"]["seed"], "jobs": first["jobs"],
+        "scheduler": first.get("scheduler"),
+        "trials": sum(m["trials"] for m in manifests.values()),
+        "trials_run": sum(m["trials_run"] for m in manifests.values()),
+        "trials_reused": sum(m["trials_reused"] for m in manifests.values()),
+        "failed": [dict(f, trial=f"{mode}/{f['trial']}") for mode, m in manifests.items() for f in m["failed"]],
+        "modes": {mode: os.path.join(mode, "manifest.json") for mode in modes},
+    }
+    if analyze and any(m.get("analysis_wall_s") is not None for m in manifests.values()):
+        from rgc.analysis import compare
+
+        t0 = time.perf_counter()
+        compare.write(out_dir)
+        manifest["compare_wall_s"] = round(time.perf_counter() - t0, 3)
+    manifest["wall_s"] = round(time.perf_counter() - started, 3)
+    write_json_atomic(os.path.join(out_dir, "manifest.json"), manifest)
     return manifest
