@@ -78,6 +78,20 @@ void Admittance::propagate(const AdmittanceStep& s, const Vec3& xd0, const Vec3&
   dx = from_modal_ * dy;
 }
 
+void Admittance::step_matrices(const AdmittanceStep& s, Mat3& Phi, Mat3& G, Mat3& Dv, Mat3& Du) const noexcept {
+  if (params_.integration == AdmittanceIntegration::ExplicitEuler) {
+    Phi = Mat3::Identity() - s.dt * (M_inv_ * params_.B);
+    G = s.dt * M_inv_;
+    Dv = s.dt * Mat3::Identity();
+    Du.setZero();
+    return;
+  }
+  Phi = from_modal_ * s.phi.asDiagonal() * to_modal_v_;
+  G = from_modal_ * s.gain.asDiagonal() * to_modal_u_;
+  Dv = from_modal_ * s.disp_v.asDiagonal() * to_modal_v_;
+  Du = from_modal_ * s.disp_u.asDiagonal() * to_modal_u_;
+}
+
 const Vec3& Admittance::step(double dt, const Vec3& u, Vec3& displacement) noexcept {
   if (dt != cached_.dt) cached_ = coefficients(dt);
   Vec3 xd1;

@@ -240,6 +240,7 @@ GuidanceController::GuidanceController(const ControllerParams& params, const Ref
   B_v_ = sc.verbal * params_.gains.B_v;
   K_storage_ = params_.mode == ControlMode::VerbalOnly ? Mat3::Zero() : K_p_;
   rollout_step_ = admittance_.coefficients(params_.rollout.horizon_s / params_.rollout.samples);
+  admittance_.step_matrices(rollout_step_, rollout_Phi_, rollout_G_, rollout_Dv_, rollout_Du_);
   double vmax = 0.0;
   for (int i = 0; i <= 4000; ++i) {
     Vec3 p, v;
@@ -304,28 +305,6 @@ void GuidanceController::safe_output(std::uint32_t status, ControllerOutput& out
   out.t = t_;
 }
 
-void GuidanceController::rollout_sample(const Vec3& PD_p, const Vec3& PD_v, double A_p, double A_v, Vec3& U_v,
-                                        Vec3& u) const noexcept {
-  const ControlMode mode = params_.mode;
-  // Eq. (38) -> (39): with F_h = U_v in U_v = PD_v - A_v F_h, U_v = PD_v / (1 + A_v). The baseline
-  // and verbal-only laws have no F_h term (U_v = PD_v), so there the substitution changes nothing.
-  if (mode == ControlMode::Adaptive && params_.rollout.allocation_factor) {
-    U_v = PD_v / (1.0 + A_v);
-  } else {
-    U_v = PD_v;
-  }
-  if (params_.rollout.dynamics == RolloutDynamics::VerbalChannel || mode == ControlMode::VerbalOnly) {
-    u = U_v;  // prototype (or U_p = 0): M xdd + B xd = U_v
-    return;
-  }
-  // Closed loop, Eq. (2) with F_h = U_v and U_p = PD_p - A_p F_h (Eq. 12).
-  double a_p = A_p;
-  if (mode == ControlMode::Baseline && params_.baseline.allocation == BaselineAllocation::VariableAdmittance) {
-    a_p = variable_admittance_weight(PD_p, U_v, params_.baseline.k);
-  }
-  u = PD_p - a_p * U_v + U_v;
-}
-
 void GuidanceController::rollout(const Vec3& x, const Vec3& xd, double s0, const PassTracker& passes, double A_p,
                                  double A_v, Eigen::Ref<Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>> profile,
                                  Vec3& impulse) const noexcept {
@@ -344,7 +323,24 @@ void GuidanceController::rollout(const Vec3& x, const Vec3& xd, double s0, const
   double s = std::min(trajectory_.duration(), std::max(0.0, s0));
   detail::SplineLocalProjector::Eval at_s;  // gamma, gamma', gamma'' at s: the warm start of the next sample
   local.evaluate(s, hint, at_s);
-  Vec3 xk = x, xdk = xd, x_ref, gamma_d, U_v, u, xd1, dx;
+  // Along the prediction, with A_p, A_v held and F_h = U_v, the laws are linear in (e, ed):
+  // U_v = Kc e + Bc ed (Eq. 39: Kc = K_v / (1 + A_v) in the adaptive law, K_v otherwise, Eq. 10), and
+  // the admittance input is u = Ku e + Bu ed: the closed loop (Eqs. 2, 12, 38) u = PD_p - A_p U_v + U_v,
+  // Ku = K_p + (1 - A_p) Kc, or the verbal channel alone (the prototype, and VerbalOnly) u = U_v.
+  // The step of Eq. (2) over T/N is linear in (xd, u): xd1 = Phi xd + G u, dx = Dv xd + Du u, with
+  // the matrices of Admittance::step_matrices (exact ZOH or Euler), precomputed at construction;
+  // folded here into (e, ed). The baseline's variable admittance makes A_p depend on
+  // abs(PD_p - U_v) (notes, "The baselines"): there u is formed per sample.
+  const ControlMode mode = params_.mode;
+  const double c = (mode == ControlMode::Adaptive && rp.allocation_factor) ? 1.0 / (1.0 + A_v) : 1.0;
+  const Mat3 Kc = c * K_v_, Bc = c * B_v_;
+  const bool verbal_drive = rp.dynamics == RolloutDynamics::VerbalChannel || mode == ControlMode::VerbalOnly;
+  const bool variable = !verbal_drive && mode == ControlMode::Baseline &&
+                        params_.baseline.allocation == BaselineAllocation::VariableAdmittance;
+  const Mat3 Ku = verbal_drive ? Kc : Mat3(K_p_ + (1.0 - A_p) * Kc);
+  const Mat3 Bu = verbal_drive ? Bc : Mat3(B_p_ + (1.0 - A_p) * Bc);
+  const Mat3 GK = rollout_G_ * Ku, GB = rollout_G_ * Bu, DK = rollout_Du_ * Ku, DB = rollout_Du_ * Bu;
+  Vec3 xk = x, xdk = xd, x_ref, gamma_d, xd1, dx;
   impulse.setZero();
   for (int k = 0; k < N; ++k) {
     if (nearest) {  // the prototype's look-up for the predicted state as well
@@ -371,13 +367,18 @@ void GuidanceController::rollout(const Vec3& x, const Vec3& xd, double s0, const
     const Vec3 xd_ref = dir * gamma_d;
     const Vec3 e = x_ref - xk;      // Eq. (7) at tau_k
     const Vec3 ed = xd_ref - xdk;   // Eq. (8) at tau_k
-    const Vec3 PD_v = K_v_ * e + B_v_ * ed;  // Eq. (10)
-    Vec3 PD_p = Vec3::Zero();
-    if (rp.dynamics == RolloutDynamics::ClosedLoop) PD_p = K_p_ * e + B_p_ * ed;  // Eq. (9)
-    rollout_sample(PD_p, PD_v, A_p, A_v, U_v, u);
+    const Vec3 U_v = Kc * e + Bc * ed;  // Eqs. (10), (39)
     profile.row(k) = U_v.transpose();  // Eq. (40)
     impulse += h * U_v;
-    admittance_.propagate(rollout_step_, xdk, u, xd1, dx);  // Eq. (2), exact ZOH over T / N
+    if (variable) {
+      const Vec3 PD_p = K_p_ * e + B_p_ * ed;  // Eq. (9)
+      const Vec3 u = PD_p + (1.0 - variable_admittance_weight(PD_p, U_v, params_.baseline.k)) * U_v;
+      dx = rollout_Dv_ * xdk + rollout_Du_ * u;  // Eq. (2) over T / N
+      xd1 = rollout_Phi_ * xdk + rollout_G_ * u;
+    } else {
+      dx = rollout_Dv_ * xdk + DK * e + DB * ed;  // Eq. (2) over T / N
+      xd1 = rollout_Phi_ * xdk + GK * e + GB * ed;
+    }
     xk += dx;
     xdk = xd1;
   }

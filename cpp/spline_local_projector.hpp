@@ -11,19 +11,27 @@
 
 #include "rgc/trajectory.hpp"
 
+// The rollout calls evaluate() several times per sample, 256 samples per tick: it is inlined (as an
+// out-of-line call through the shared object's PLT it was 18 % of the rollout in perf; issue 13).
+#if defined(__GNUC__)
+#define RGC_SPLINE_INLINE __attribute__((always_inline)) inline
+#else
+#define RGC_SPLINE_INLINE inline
+#endif
+
 namespace rgc::detail {
 
 class SplineLocalProjector {
  public:
   explicit SplineLocalProjector(const ReferenceTrajectory& traj)
-      : knots_(&traj.knots()), coeffs_(&traj.coefficients()), S_(traj.duration()) {}
+      : knots_(&traj.knots()), packed_(traj.packed_coefficients().data()), S_(traj.duration()) {}
 
   struct Eval {
     Vec3 p, v, a;  // gamma, gamma', gamma''
   };
 
   // Segment containing s, walking from `hint` (kept for the next call).
-  int segment(double s, int& hint) const noexcept {
+  RGC_SPLINE_INLINE int segment(double s, int& hint) const noexcept {
     const std::vector<double>& k = *knots_;
     const int n_seg = static_cast<int>(k.size()) - 1;
     int i = std::min(std::max(hint, 0), n_seg - 1);
@@ -33,22 +41,26 @@ class SplineLocalProjector {
     return i;
   }
 
-  void evaluate(double s, int& hint, Eval& out) const noexcept {
+  // Eq. (47) on segment i: the same operations, in the same order, as ReferenceTrajectory's.
+  RGC_SPLINE_INLINE void evaluate(double s, int& hint, Eval& out) const noexcept {
     const int i = segment(s, hint);
     const double u = s - (*knots_)[static_cast<size_t>(i)];
-    const auto c0 = coeffs_->row(4 * i), c1 = coeffs_->row(4 * i + 1), c2 = coeffs_->row(4 * i + 2),
-               c3 = coeffs_->row(4 * i + 3);
-    out.p = (c0 + u * (c1 + u * (c2 + u * c3))).transpose();
-    out.v = (c1 + u * (2.0 * c2 + 3.0 * u * c3)).transpose();
-    out.a = (2.0 * c2 + 6.0 * u * c3).transpose();
+    const double* c = packed_ + 12 * i;
+    for (int k = 0; k < 3; ++k) {
+      const double c0 = c[k], c1 = c[3 + k], c2 = c[6 + k], c3 = c[9 + k];
+      out.p[k] = c0 + u * (c1 + u * (c2 + u * c3));
+      out.v[k] = c1 + u * (2.0 * c2 + 3.0 * u * c3);
+      out.a[k] = 2.0 * c2 + 6.0 * u * c3;
+    }
   }
 
   Vec3 position(double s, int& hint) const noexcept {
     const int i = segment(s, hint);
     const double u = s - (*knots_)[static_cast<size_t>(i)];
-    const auto c0 = coeffs_->row(4 * i), c1 = coeffs_->row(4 * i + 1), c2 = coeffs_->row(4 * i + 2),
-               c3 = coeffs_->row(4 * i + 3);
-    return (c0 + u * (c1 + u * (c2 + u * c3))).transpose();
+    const double* c = packed_ + 12 * i;
+    Vec3 p;
+    for (int k = 0; k < 3; ++k) p[k] = c[k] + u * (c[3 + k] + u * (c[6 + k] + u * c[9 + k]));
+    return p;
   }
 
   // s* near s0 (see the file comment); `hint` is the segment warm start. Writes gamma(s*), gamma'(s*).
@@ -87,11 +99,18 @@ class SplineLocalProjector {
         // Stationary but not a minimum (e.g. a rest end, gamma' = 0): leave it inward.
         step = (s <= lo) ? 0.125 * window : (s >= hi ? -0.125 * window : 0.0);
       }
-      step = std::min(window, std::max(-window, step));
-      double s_new = std::min(hi, std::max(lo, s + step));
+      // The clamps to the window and to [lo, hi], written as a rarely taken branch: the same values
+      // as std::min(window, std::max(-window, step)) and std::min(hi, std::max(lo, s + step)) (NaN
+      // included), off the iteration's dependency chain.
+      double s_new = s + step;
+      if (!(std::abs(step) <= window) || !(s_new >= lo && s_new <= hi)) {
+        step = std::min(window, std::max(-window, step));
+        s_new = std::min(hi, std::max(lo, s + step));
+      }
       if (s_new == s) break;
       evaluate(s_new, hint, ev_new);
-      double f_new = 0.5 * (ev_new.p - x).squaredNorm();
+      Vec3 r_new = ev_new.p - x;
+      double f_new = 0.5 * r_new.squaredNorm();
       // Backtracking: never accept an increase of f -- for steps above kBacktrackAbove only. Below
       // it the comparison of f is at rounding level (f changes by f'' step^2 / 2) and would stop
       // Newton early; there Newton is in its quadratic basin and the step is taken as is.
@@ -100,7 +119,8 @@ class SplineLocalProjector {
         while (f_new > f && halvings < 30) {
           s_new = s + 0.5 * (s_new - s);
           evaluate(s_new, hint, ev_new);
-          f_new = 0.5 * (ev_new.p - x).squaredNorm();
+          r_new = ev_new.p - x;
+          f_new = 0.5 * r_new.squaredNorm();
           ++halvings;
         }
         if (f_new > f) break;
@@ -108,8 +128,8 @@ class SplineLocalProjector {
       const double moved = std::abs(s_new - s);
       s = s_new;
       ev = ev_new;
-      r = ev.p - x;
-      f = 0.5 * r.squaredNorm();
+      r = r_new;  // = ev.p - x
+      f = f_new;
       // Converged: a step below the tolerance, or a Newton step so small that the next one (the
       // square of it, quadratic convergence) is below any tolerance of interest.
       if (moved < tolerance || (newton && moved < kQuadraticStop)) break;
@@ -124,7 +144,7 @@ class SplineLocalProjector {
 
  private:
   const std::vector<double>* knots_;
-  const Eigen::MatrixX3d* coeffs_;
+  const double* packed_;  // ReferenceTrajectory::packed_coefficients()
   double S_;
 };
 

@@ -366,6 +366,10 @@ void ReferenceTrajectory::build_scan() {
   scan_s_[n - 1] = S;
   scan_mid_.assign(3 * (n - 1), 0.0);
   scan_radius_.assign(n - 1, 0.0);
+  scan_chord_.assign(6 * (n - 1), 0.0);
+  scan_dev_.assign(n - 1, 0.0);
+  scan_vmin_.assign(n - 1, 0.0);
+  scan_amax_.assign(n - 1, 0.0);
   const int last = static_cast<int>(knots_.size()) - 2;
   for (int j = 0; j + 1 < n; ++j) {
     const double lo = scan_s_[j], hi = scan_s_[j + 1];
@@ -373,10 +377,10 @@ void ReferenceTrajectory::build_scan() {
     const double mid = 0.5 * (lo + hi);
     eval_segment(segment_of(mid), mid, p, v, a);
     for (int i = 0; i < 3; ++i) scan_mid_[3 * j + i] = p[i];
-    // Rigorous bound on |gamma'| over [lo, hi]: on each spline piece gamma'' is linear in u, so
+    // Rigorous bounds on |gamma'| over [lo, hi]: on each spline piece gamma'' is linear in u, so
     // |gamma''| peaks at a piece end; with 9 samples of |gamma'| spaced h, any point is within h/2
-    // of a sample, hence |gamma'| <= max sample + max|gamma''| h / 2.
-    double vmax = 0.0;
+    // of a sample, hence max sample - max|gamma''| h / 2 <= |gamma'| <= max sample + max|gamma''| h / 2.
+    double vmax = 0.0, vmin = std::numeric_limits<double>::infinity(), amax_all = 0.0;
     for (int k = segment_of(lo); k <= last; ++k) {
       const double a0 = std::max(lo, knots_[k]), b0 = std::min(hi, knots_[k + 1]);
       if (b0 < a0) break;
@@ -384,17 +388,33 @@ void ReferenceTrajectory::build_scan() {
       eval_segment(k, a0, pa, va, aa);
       eval_segment(k, b0, pb, vb, ab);
       const double amax = std::max(aa.norm(), ab.norm());
+      amax_all = std::max(amax_all, amax);
       const double h = (b0 - a0) / 8.0;
-      double vs = 0.0;
+      double vs = 0.0, vs_min = std::numeric_limits<double>::infinity();
       for (int q = 0; q <= 8; ++q) {
         Vec3 pq, vq, aq;
         eval_segment(k, a0 + h * q, pq, vq, aq);
         vs = std::max(vs, vq.norm());
+        vs_min = std::min(vs_min, vq.norm());
       }
       vmax = std::max(vmax, vs + amax * 0.5 * h);
+      vmin = std::min(vmin, vs_min - amax * 0.5 * h);
       if (knots_[k + 1] >= hi) break;
     }
     scan_radius_[j] = vmax * 0.5 * (hi - lo) * (1.0 + 1e-9) + 1e-15;
+    // The chord and the curve's largest distance from it: for s = lo + t h, gamma(s) - chord(t) =
+    // -int G(s, r) gamma''(r) dr with G >= 0 and int G = (s - lo)(hi - s) / 2 <= h^2 / 8.
+    Vec3 pl, vl, al, ph, vh, ah;
+    eval_segment(segment_of(lo), lo, pl, vl, al);
+    eval_segment(segment_of(hi), hi, ph, vh, ah);
+    for (int i = 0; i < 3; ++i) {
+      scan_chord_[6 * j + i] = pl[i];
+      scan_chord_[6 * j + 3 + i] = ph[i];
+    }
+    const double hs = hi - lo;
+    scan_dev_[j] = amax_all * hs * hs / 8.0 * (1.0 + 1e-9) + 1e-15;
+    scan_vmin_[j] = std::max(0.0, vmin) * (1.0 - 1e-9);
+    scan_amax_[j] = amax_all * (1.0 + 1e-9);
   }
 }
 
@@ -598,6 +618,17 @@ Projection ReferenceTrajectory::project(const Vec3& x, ProjectionState& state) c
   // its lower bound |x - mid_j| - radius_j is below the best distance found so far (the upper bound:
   // the local answer, or the nearest interval midpoint). The local answer is kept without any
   // search when no interval can beat it by more than jump_tolerance_m (0 by default: exact).
+  // A second lower bound of interval j, tried where the ball's does not prune: the distance to its
+  // chord less dev_j (much tighter: dev_j ~ |gamma''| h^2 / 8 against radius_j ~ |gamma'| h / 2).
+  auto chord_bound = [&](int j) {
+    const double* c = scan_chord_.data() + 6 * j;
+    const double ax = x[0] - c[0], ay = x[1] - c[1], az = x[2] - c[2];
+    const double bx = c[3] - c[0], by = c[4] - c[1], bz = c[5] - c[2];
+    const double bb = bx * bx + by * by + bz * bz;
+    const double t = bb > 0.0 ? std::clamp((ax * bx + ay * by + az * bz) / bb, 0.0, 1.0) : 0.0;
+    const double qx = ax - t * bx, qy = ay - t * by, qz = az - t * bz;
+    return std::sqrt(qx * qx + qy * qy + qz * qz) - scan_dev_[j];
+  };
   double ub = std::sqrt(f_local), lb_all = std::numeric_limits<double>::infinity();
   for (int j = 0; j < m; ++j) {
     const double d = mid_distance(j);
@@ -606,9 +637,44 @@ Projection ReferenceTrajectory::project(const Vec3& x, ProjectionState& state) c
   }
   double best_s = s_local, best_f = f_local;
   bool searched_better = false;
+  // A search result counts as a jump only when it beats the local answer beyond rounding (below);
+  // an interval that provably cannot is not searched. Where |gamma'|^2 + (gamma - x) . gamma'' >=
+  // vmin_j^2 - (|x - mid_j| + radius_j) amax_j = c / 2 > 0, f is strongly convex on interval j
+  // (f'' >= c), so for any e in it min f >= f(e) + f'(e) (s - e) + c (s - e)^2 / 2 >= f(e) - f'(e)^2 / (2 c),
+  // and min f >= f(lo) + min(0, f'(lo)) h, f(hi) - max(0, f'(hi)) h: with e = the local answer
+  // (f' ~ 0 there) no evaluation is needed, otherwise the two ends.
+  const double f_jump = f_local * (1.0 - 1e-12) - 1e-24;
+  const double d_local = have_local ? 2.0 * (out.x_ref - x).dot(out.xd_ref) : 0.0;  // f'(s_local)
+  auto cannot_jump = [&](int j, double d_mid) {
+    if (!have_local) return false;
+    const double reach = d_mid + scan_radius_[j];
+    const double vmin = scan_vmin_[j];
+    const double c = 2.0 * (vmin * vmin - reach * scan_amax_[j] * (1.0 + 1e-9));
+    if (!(c > 0.0)) return false;  // not provably convex
+    const double lo = scan_s_[j], hi = scan_s_[j + 1];
+    // Rounding of the computed f: a relative 1e-13 of the terms involved.
+    if (s_local >= lo && s_local <= hi) {
+      const double bound = f_local - d_local * d_local / (2.0 * c);
+      if (bound - 1e-13 * f_local - 1e-300 >= f_jump) return true;
+    }
+    Vec3 p, v, a;
+    eval_segment(segment_of(lo), lo, p, v, a);
+    Vec3 r = p - x;
+    const double f_lo = r.squaredNorm(), d_lo = 2.0 * r.dot(v);  // f, f' at lo
+    eval_segment(segment_of(hi), hi, p, v, a);
+    r = p - x;
+    const double f_hi = r.squaredNorm(), d_hi = 2.0 * r.dot(v);
+    const double h = hi - lo;
+    const double bound = std::max({f_lo + std::min(0.0, d_lo) * h, f_hi - std::max(0.0, d_hi) * h,
+                                   f_lo - d_lo * d_lo / (2.0 * c), f_hi - d_hi * d_hi / (2.0 * c)});
+    const double slack = 1e-13 * (f_lo + f_hi + (std::abs(d_lo) + std::abs(d_hi)) * h) + 1e-300;
+    return bound - slack >= f_jump;
+  };
   if (!have_local || std::sqrt(f_local) > lb_all + projection_.jump_tolerance_m) {
     for (int j = 0; j < m; ++j) {
-      if (!(mid_distance(j) - scan_radius_[j] < ub)) continue;
+      const double d = mid_distance(j);
+      if (!(d - scan_radius_[j] < ub) || !(chord_bound(j) < ub)) continue;
+      if (cannot_jump(j, d)) continue;
       double f = 0.0;
       const double s = minimize_on(x, scan_s_[j], scan_s_[j + 1], f);
       if (f < best_f) {

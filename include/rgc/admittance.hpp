@@ -47,6 +47,9 @@ class Admittance {
   /// Stateless exact step: from velocity xd0 [m/s] under input u [N] held for `step.dt`, the
   /// velocity xd1 [m/s] and displacement dx [m] at the end of the step. noexcept, allocation-free.
   void propagate(const AdmittanceStep& step, const Vec3& xd0, const Vec3& u, Vec3& xd1, Vec3& dx) const noexcept;
+  /// The step of `propagate` as matrices: xd1 = Phi xd0 + G u, dx = Dv xd0 + Du u (either integration;
+  /// ExactZoh: the modal coefficients mapped back to base coordinates). For a step taken many times.
+  void step_matrices(const AdmittanceStep& step, Mat3& Phi, Mat3& G, Mat3& Dv, Mat3& Du) const noexcept;
 
   /// Sets the velocity state [m/s].
   void reset(const Vec3& xd0 = Vec3::Zero()) noexcept { xd_ = xd0; }

@@ -285,8 +285,6 @@ class GuidanceController {
 
  private:
   void safe_output(std::uint32_t status, ControllerOutput& out) noexcept;
-  // U_v of the rollout's profile for the PD_v at one sample, and the admittance input there.
-  void rollout_sample(const Vec3& PD_p, const Vec3& PD_v, double A_p, double A_v, Vec3& U_v, Vec3& u) const noexcept;
 
   ControllerParams params_;
   ReferenceTrajectory trajectory_;
@@ -298,6 +296,7 @@ class GuidanceController {
   Mat3 K_p_, B_p_, K_v_, B_v_;
   Mat3 K_storage_;             // K_p_, or zero in VerbalOnly (no physical spring)
   AdmittanceStep rollout_step_;
+  Mat3 rollout_Phi_, rollout_G_, rollout_Dv_, rollout_Du_;  // that step as matrices (Admittance::step_matrices)
   Vec3 U_p_prev_ = Vec3::Zero(), U_v_prev_ = Vec3::Zero();
   Vec3 F_filtered_ = Vec3::Zero();
   double cancel_gain_ = 1.0, lead_s_ = 0.0, lead_target_ = 0.0, still_time_ = 0.0;

@@ -95,6 +95,9 @@ class ReferenceTrajectory {
   const std::vector<double>& knots() const noexcept;
   /// (4 K-1) x 3: rows 4k..4k+3 are c0..c3 of segment k.
   const Eigen::MatrixX3d& coefficients() const noexcept;
+  /// The same coefficients packed for the hot paths: 12 contiguous doubles per segment
+  /// (c0 xyz, c1 xyz, c2 xyz, c3 xyz).
+  const std::vector<double>& packed_coefficients() const noexcept { return packed_; }
 
   /// The samples the curve was made from (ReferenceSamples).
   const ReferenceSamples& samples() const noexcept { return samples_; }
@@ -115,6 +118,15 @@ class ReferenceTrajectory {
   std::vector<double> scan_s_;
   std::vector<double> scan_mid_;
   std::vector<double> scan_radius_;
+  // Tighter certificates (the same answers, fewer searched intervals): the chord of interval j,
+  // gamma(scan_s_j) -> gamma(scan_s_j+1) (scan_chord_, 6 doubles), deviates from the curve by at most
+  // scan_dev_[j] [m] (linear interpolation error h^2/8 max|gamma''|), so |x - gamma(s)| >=
+  // dist(x, chord_j) - dev_j; and |gamma'| >= scan_vmin_[j], |gamma''| <= scan_amax_[j] on it, which
+  // prove f(s) = |x - gamma(s)|^2 convex there for x close enough (project()).
+  std::vector<double> scan_chord_;
+  std::vector<double> scan_dev_;
+  std::vector<double> scan_vmin_;
+  std::vector<double> scan_amax_;
   // Hot-path copy of the coefficients, 12 contiguous doubles per segment (c0xyz, c1xyz, c2xyz,
   // c3xyz), and O(1) segment look-up when the knots are uniform.
   std::vector<double> packed_;

@@ -17,7 +17,7 @@ from rgc.bench import format_table
 from rgc.config import dump_controller_params
 from rgc.reference.controller import ControllerOracle
 
-TARGETS_US = {"cpp_tick_us": 3.0, "cpp_tick_rollout_us": 30.0}
+TARGETS_US = {"cpp_tick_us": 2.0, "cpp_tick_rollout_us": 20.0}  # issue 13 item 6
 
 
 def add_arguments(parser) -> None:
