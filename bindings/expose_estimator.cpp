@@ -60,7 +60,8 @@ std::array<ObsMat, kNumComplianceStates> to_covs(const std::vector<Eigen::Matrix
 
 EstimatorInput make_input(const Eigen::Ref<const VecX>& e, const Eigen::Ref<const VecX>& ed,
                           const Eigen::Ref<const VecX>& F_h, const Eigen::Ref<const VecX>& U_p_prev,
-                          const Eigen::Ref<const VecX>& U_v_prev, bool speaking) {
+                          const Eigen::Ref<const VecX>& U_v_prev, bool speaking,
+                          const Eigen::Ref<const VecX>& rollout_impulse) {
   EstimatorInput in;
   in.e = to_vec3(e, "e", false);
   in.ed = to_vec3(ed, "ed", false);
@@ -68,6 +69,7 @@ EstimatorInput make_input(const Eigen::Ref<const VecX>& e, const Eigen::Ref<cons
   in.U_p_prev = to_vec3(U_p_prev, "U_p_prev", false);
   in.U_v_prev = to_vec3(U_v_prev, "U_v_prev", false);
   in.speaking = speaking;
+  in.rollout_impulse = to_vec3(rollout_impulse, "rollout_impulse", false);
   return in;
 }
 
@@ -139,6 +141,24 @@ RGC_EXPOSE(estimator, 10) {
                      "[1/s] P_hat, V_hat move at most this per second (0 = off; not in the paper)")
       .def_readwrite("max_U_p_N", &EstimatorParams::max_U_p_N, "[N] transition input |U_p| clamp (0 = off)")
       .def_readwrite("max_U_v_N", &EstimatorParams::max_U_v_N, "[N] transition input |U_v| clamp (0 = off)")
+      .def_readwrite("response_window_s", &EstimatorParams::response_window_s,
+                     "[s] instruction-response window after each utterance (0 = off; not in the paper)")
+      .def_readwrite("response_smoothing", &EstimatorParams::response_smoothing,
+                     "weight (0, 1] of the newest response in the held response")
+      .def_property(
+          "response_mean", [](const EstimatorParams& p) { return std::vector<double>(p.response_mean.begin(), p.response_mean.end()); },
+          [](EstimatorParams& p, const std::vector<double>& v) {
+            if (v.size() != 4) throw ConfigError("estimator.response_mean: 4 values (rgc state order), got " + std::to_string(v.size()));
+            std::copy(v.begin(), v.end(), p.response_mean.begin());
+          },
+          "[N] mean of the held response per state (rgc state order)")
+      .def_property(
+          "response_sd", [](const EstimatorParams& p) { return std::vector<double>(p.response_sd.begin(), p.response_sd.end()); },
+          [](EstimatorParams& p, const std::vector<double>& v) {
+            if (v.size() != 4) throw ConfigError("estimator.response_sd: 4 values (rgc state order), got " + std::to_string(v.size()));
+            std::copy(v.begin(), v.end(), p.response_sd.begin());
+          },
+          "[N] standard deviation of the held response per state (> 0)")
       .def_readwrite("output_smoothing_rate", &EstimatorParams::output_smoothing_rate,
                      "[1/s] prototype option: exponential smoothing of P_hat, V_hat (0 = off)")
       .def_property_readonly("observation_dim", &EstimatorParams::observation_dim);
@@ -146,13 +166,15 @@ RGC_EXPOSE(estimator, 10) {
   py::class_<EstimatorInput>(m, "EstimatorInput", "Inputs of one estimator call")
       .def(py::init(&make_input), py::arg("e") = Vec3::Zero(), py::arg("ed") = Vec3::Zero(),
            py::arg("F_h") = Vec3::Zero(), py::arg("U_p_prev") = Vec3::Zero(), py::arg("U_v_prev") = Vec3::Zero(),
-           py::arg("speaking") = false)
+           py::arg("speaking") = false, py::arg("rollout_impulse") = Vec3::Zero())
       .def_readwrite("e", &EstimatorInput::e, "[m] x_ref - x")
       .def_readwrite("ed", &EstimatorInput::ed, "[m/s] xd_ref - xd")
       .def_readwrite("F_h", &EstimatorInput::F_h, "[N] human force")
       .def_readwrite("U_p_prev", &EstimatorInput::U_p_prev, "[N] previous physical wrench")
       .def_readwrite("U_v_prev", &EstimatorInput::U_v_prev, "[N] previous verbal wrench")
-      .def_readwrite("speaking", &EstimatorInput::speaking);
+      .def_readwrite("speaking", &EstimatorInput::speaking)
+      .def_readwrite("rollout_impulse", &EstimatorInput::rollout_impulse,
+                     "[N s] the latest verbal rollout impulse (instruction response)");
 
   py::class_<ComplianceEstimator>(m, "ComplianceEstimator",
                                   "Bayesian compliance filter over X = (P, V) in {0,1}^2 (Sec. 4.7)")
@@ -168,6 +190,8 @@ RGC_EXPOSE(estimator, 10) {
       .def_property_readonly("V_hat", &ComplianceEstimator::V_hat, "Eq. (21)")
       .def_property_readonly("params", &ComplianceEstimator::params)
       .def_property_readonly("dropped_steps", &ComplianceEstimator::dropped_steps)
+      .def_property_readonly("held_response", &ComplianceEstimator::held_response,
+                             "[N] the held instruction response (NaN before the first)")
       .def("transition_matrix", &ComplianceEstimator::transition_matrix, py::arg("dt"), py::arg("input"),
            "4x4 [from][to] transition matrix for these inputs and step")
       .def("log_likelihoods", &ComplianceEstimator::log_likelihoods, py::arg("dt"), py::arg("input"),

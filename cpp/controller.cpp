@@ -271,6 +271,7 @@ void GuidanceController::reset() noexcept {
   projection_ = ProjectionState{};
   U_p_prev_.setZero();
   U_v_prev_.setZero();
+  last_rollout_impulse_.setZero();
   port_pending_ = reference_pending_ = 0.0;
   port_energy_ = reference_energy_ = t_ = 0.0;
   tick_ = 0;
@@ -483,6 +484,7 @@ void GuidanceController::step(const Measurement& in, ControllerOutput& out) noex
     ei.U_p_prev = U_p_prev_;
     ei.U_v_prev = U_v_prev_;
     ei.speaking = in.speaking;
+    ei.rollout_impulse = last_rollout_impulse_;  // what an utterance starting now verbalises
     if (estimator_.advance(in.dt, ei)) status |= kStatusEstimatorStepped;  // Eqs. (14)-(21)
     out.P_hat = override_estimate_ ? override_P_hat_ : estimator_.P_hat();
     out.V_hat = override_estimate_ ? override_V_hat_ : estimator_.V_hat();
@@ -566,6 +568,7 @@ void GuidanceController::step(const Measurement& in, ControllerOutput& out) noex
     if (ticks_since_rollout_ == 0) {
       if (out.rollout.rows() == params_.rollout.samples) {
         rollout(in.x, in.xd, pr.s, passes_, out.A_p, out.A_v, out.rollout, out.rollout_impulse);
+        last_rollout_impulse_ = out.rollout_impulse;
         last_rollout_stamp_ = (generation_ << 40) | tick_;
         out.rollout_stamp = last_rollout_stamp_;
         out.rollout_tick = tick_;

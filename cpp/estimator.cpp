@@ -250,6 +250,21 @@ void EstimatorParams::validate() const {
     throw ConfigError("estimator.max_U_p_N and max_U_v_N must be finite and >= 0 (0 = off), got " +
                       std::to_string(max_U_p_N) + ", " + std::to_string(max_U_v_N));
   }
+  if (!(response_window_s >= 0.0) || !std::isfinite(response_window_s)) {
+    throw ConfigError("estimator.response_window_s must be finite and >= 0 (0 = off), got " +
+                      std::to_string(response_window_s));
+  }
+  if (!(response_smoothing > 0.0 && response_smoothing <= 1.0)) {
+    throw ConfigError("estimator.response_smoothing must be in (0, 1], got " + std::to_string(response_smoothing));
+  }
+  for (int i = 0; i < kNumComplianceStates; ++i) {
+    if (!std::isfinite(response_mean[i])) {
+      throw ConfigError(state_field("response_mean", i) + " must be finite, got " + std::to_string(response_mean[i]));
+    }
+    if (!(response_sd[i] > 0.0) || !std::isfinite(response_sd[i])) {
+      throw ConfigError(state_field("response_sd", i) + " must be finite and > 0, got " + std::to_string(response_sd[i]));
+    }
+  }
   if (!(output_smoothing_rate >= 0.0) || !std::isfinite(output_smoothing_rate)) {
     throw ConfigError("estimator.output_smoothing_rate must be finite and >= 0 (0 = off), got " +
                       std::to_string(output_smoothing_rate));
@@ -312,6 +327,13 @@ void ComplianceEstimator::reset() noexcept {
   P_hat_ = V_hat_ = 0.5;
   accumulator_ = 0.0;
   z_started_ = false;
+  prev_speaking_ = false;
+  has_direction_ = false;
+  direction_.setZero();
+  window_left_s_ = -1.0;
+  window_max_N_ = 0.0;
+  has_response_ = false;
+  held_response_ = 0.0;
   dropped_steps_ = 0;
 }
 
@@ -389,7 +411,7 @@ Eigen::Vector4d ComplianceEstimator::likelihoods_of(double dt, const double* z) 
 void ComplianceEstimator::filter_step(double dt, const EstimatorInput& in) noexcept {
   if (!(dt > 0.0) || !std::isfinite(dt)) return;
   if (!in.e.allFinite() || !in.ed.allFinite() || !in.F_h.allFinite() || !in.U_p_prev.allFinite() ||
-      !in.U_v_prev.allFinite()) {
+      !in.U_v_prev.allFinite() || !in.rollout_impulse.allFinite()) {
     return;  // a non-finite input would poison the belief: skip this step
   }
   // Prediction, Eqs. (17)-(18): log pi~_j = log sum_i exp(log pi_i + log T_ij), evaluated as
@@ -429,7 +451,16 @@ void ComplianceEstimator::filter_step(double dt, const EstimatorInput& in) noexc
     }
     for (int r = 0; r < nz; ++r) z[r] = z_filtered_[r];
   }
-  const Eigen::Vector4d ll = likelihoods_of(dt, z);
+  Eigen::Vector4d ll = likelihoods_of(dt, z);
+  if (params_.response_window_s > 0.0) {  // closed-loop option: the held instruction response
+    track_response(dt, in);
+    if (has_response_) {
+      for (int i = 0; i < kNumComplianceStates; ++i) {
+        const double u = (held_response_ - params_.response_mean[i]) / params_.response_sd[i];
+        ll[i] += -0.5 * (kLog2Pi + u * u) - std::log(params_.response_sd[i]);
+      }
+    }
+  }
   bool underflow = false;
   if (params_.underflow_reset) {  // prototype: sum_j pi~_j N_j == 0 in double -> uniform belief
     underflow = true;
@@ -457,6 +488,34 @@ void ComplianceEstimator::filter_step(double dt, const EstimatorInput& in) noexc
   const double P_raw = belief_[compliance_index(1, 0)] + belief_[compliance_index(1, 1)];
   const double V_raw = belief_[compliance_index(0, 1)] + belief_[compliance_index(1, 1)];
   smooth_estimates(dt, P_raw, V_raw);
+}
+
+void ComplianceEstimator::track_response(double dt, const EstimatorInput& in) noexcept {
+  if (in.speaking && !prev_speaking_) {  // an utterance starts: it verbalises the latest rollout
+    if (window_left_s_ >= 0.0) close_response_window();  // the previous window ends early
+    const double n = in.rollout_impulse.norm();
+    has_direction_ = n > 0.0 && std::isfinite(n);
+    direction_ = has_direction_ ? Vec3(in.rollout_impulse / n) : Vec3::Zero();
+  }
+  if (!in.speaking && prev_speaking_ && has_direction_) {  // it ends: the response window opens
+    window_left_s_ = params_.response_window_s;
+    window_max_N_ = -std::numeric_limits<double>::infinity();
+  }
+  prev_speaking_ = in.speaking;
+  if (window_left_s_ >= 0.0) {
+    window_max_N_ = std::max(window_max_N_, in.F_h.dot(direction_));
+    window_left_s_ -= dt;
+    if (window_left_s_ <= 1e-9 * params_.response_window_s) close_response_window();
+  }
+}
+
+void ComplianceEstimator::close_response_window() noexcept {
+  if (std::isfinite(window_max_N_)) {
+    held_response_ = has_response_ ? held_response_ + params_.response_smoothing * (window_max_N_ - held_response_)
+                                   : window_max_N_;
+    has_response_ = true;
+  }
+  window_left_s_ = -1.0;
 }
 
 void ComplianceEstimator::smooth_estimates(double dt, double P_raw, double V_raw) noexcept {

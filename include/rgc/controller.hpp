@@ -298,6 +298,7 @@ class GuidanceController {
   AdmittanceStep rollout_step_;
   Mat3 rollout_Phi_, rollout_G_, rollout_Dv_, rollout_Du_;  // that step as matrices (Admittance::step_matrices)
   Vec3 U_p_prev_ = Vec3::Zero(), U_v_prev_ = Vec3::Zero();
+  Vec3 last_rollout_impulse_ = Vec3::Zero();  // [N s] the latest rollout's impulse (estimator input)
   Vec3 F_filtered_ = Vec3::Zero();
   double cancel_gain_ = 1.0, lead_s_ = 0.0, lead_target_ = 0.0, still_time_ = 0.0;
   double progress_mark_ = 0.0, progress_mark_t_ = 0.0;

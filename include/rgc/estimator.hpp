@@ -77,6 +77,17 @@ struct EstimatorParams {
   /// model was identified on). 0 = off.
   double max_U_p_N = 0.0;
   double max_U_v_N = 0.0;
+  /// Instruction response (not in the paper; docs/estimator.md "Instruction response"): the
+  /// person's force along what the robot asked for verbally. At each onset of `speaking` the
+  /// direction u of the latest verbal rollout impulse (EstimatorInput::rollout_impulse) is
+  /// latched; from the end of that utterance, for response_window_s [s], r = max F_h . u [N] is
+  /// taken; the held response h = r (first) or h + response_smoothing (r - h) enters every later
+  /// filter step as one more observation, N(h; response_mean[i], response_sd[i]^2), independent of
+  /// z given the state. 0 = off (the paper: z alone).
+  double response_window_s = 0.0;
+  double response_smoothing = 0.5;                         ///< weight of the newest response, (0, 1]
+  std::array<double, kNumComplianceStates> response_mean{};  ///< [N] per state, rgc state order
+  std::array<double, kNumComplianceStates> response_sd{1.0, 1.0, 1.0, 1.0};  ///< [N] per state, > 0
   EstimatorClock clock = EstimatorClock::FixedRate;
   /// Prototype option: the belief goes back to uniform when every prior x likelihood underflows to
   /// 0 in double precision (the prototype multiplies probabilities; rgc works in log space, where
@@ -114,6 +125,9 @@ struct EstimatorInput {
   Vec3 U_p_prev = Vec3::Zero();  ///< [N] previous physical wrench (U_{t-1})
   Vec3 U_v_prev = Vec3::Zero();  ///< [N] previous verbal wrench
   bool speaking = false;
+  /// [N s] the latest verbal rollout impulse (what an utterance starting now verbalises; used by
+  /// the instruction response, EstimatorParams::response_window_s)
+  Vec3 rollout_impulse = Vec3::Zero();
 };
 
 class ComplianceEstimator {
@@ -135,6 +149,8 @@ class ComplianceEstimator {
   const EstimatorParams& params() const noexcept { return params_; }
   /// log pi (rgc state order); finite entries unless a state's probability is exactly zero.
   const Eigen::Vector4d& log_belief() const noexcept { return log_belief_; }
+  /// The held instruction response h [N] (NaN until the first response window has closed).
+  double held_response() const noexcept { return has_response_ ? held_response_ : std::numeric_limits<double>::quiet_NaN(); }
   /// Filter steps dropped by `advance` because more than kMaxStepsPerAdvance were due at once.
   long dropped_steps() const noexcept { return dropped_steps_; }
   /// At most this many filter steps run in one `advance` call.
@@ -157,6 +173,16 @@ class ComplianceEstimator {
   Eigen::Vector4d likelihoods_of(double dt, const double* z) const noexcept;
   ObsVec z_filtered_;           // low-passed observation (observation_time_constant_s > 0)
   bool z_started_ = false;
+  // Instruction response (response_window_s > 0).
+  void track_response(double dt, const EstimatorInput& in) noexcept;
+  void close_response_window() noexcept;
+  bool prev_speaking_ = false;
+  bool has_direction_ = false;
+  Vec3 direction_ = Vec3::Zero();
+  double window_left_s_ = -1.0;  // < 0: no window open
+  double window_max_N_ = 0.0;
+  bool has_response_ = false;
+  double held_response_ = 0.0;
   void smooth_estimates(double dt, double P_raw, double V_raw) noexcept;
   // Precomputed per state: Cholesky factor of Sigma (at the reference dt) and log-normalizer.
   std::array<ObsMat, kNumComplianceStates> chol_;

@@ -219,7 +219,9 @@ _SIMPLE: dict[str, dict[str, tuple[str, Callable[[str, Any], Any]]]] = {
 
 _GAIN_KEYS = ("K_p", "B_p", "K_v", "B_v")
 _ESTIMATOR_FLOATS = ("rate_hz", "transition_dt_s", "cov_scale_ref_dt", "output_smoothing_rate",
-                     "observation_time_constant_s", "max_estimate_rate", "max_U_p_N", "max_U_v_N")
+                     "observation_time_constant_s", "max_estimate_rate", "max_U_p_N", "max_U_v_N",
+                     "response_window_s", "response_smoothing")
+_ESTIMATOR_STATE_LISTS = ("response_mean", "response_sd")  # 4 numbers, rgc state order
 
 _EXTRA_SECTIONS: dict[str, Callable[[Any, Mapping[str, Any]], None] | None] = {"identification": None}
 
@@ -266,8 +268,8 @@ def _apply_gains(p, table: Mapping[str, Any]) -> None:
 
 def _apply_estimator(p, table: Mapping[str, Any]) -> None:
     choices = _estimator_choices()
-    allowed = (*_ESTIMATOR_FLOATS, *choices, "a", "b", "c", "mean", "covariance", "underflow_reset",
-               "stochastic_projection")
+    allowed = (*_ESTIMATOR_FLOATS, *_ESTIMATOR_STATE_LISTS, *choices, "a", "b", "c", "mean", "covariance",
+               "underflow_reset", "stochastic_projection")
     _check_keys("estimator", table, allowed)
     est = p.estimator
     if "features" in table:
@@ -293,6 +295,16 @@ def _apply_estimator(p, table: Mapping[str, Any]) -> None:
     for key in ("underflow_reset", "stochastic_projection"):
         if key in table:
             setattr(est, key, _bool(f"estimator.{key}", table[key]))
+    if "response_smoothing" in table and not 0.0 < est.response_smoothing <= 1.0:
+        raise ConfigError(f"estimator.response_smoothing: must be in (0, 1] (got {est.response_smoothing})")
+    for key in _ESTIMATOR_STATE_LISTS:
+        if key in table:
+            v = _array(f"estimator.{key}", table[key])
+            if v.shape != (4,) or not np.all(np.isfinite(v)):
+                raise ConfigError(f"estimator.{key}: expected 4 finite numbers in rgc state order (got {table[key]!r})")
+            if key == "response_sd" and np.any(v <= 0):
+                raise ConfigError(f"estimator.response_sd: every entry must be > 0 (got {table[key]!r})")
+            setattr(est, key, [float(x) for x in v])
     if isinstance(table.get("b"), str):
         # Named tables: Table 4 of the paper, or the prototype's B as executed (17.7 in every logit).
         named = {"paper": lambda: _core.EstimatorParams.paper_defaults().b,
@@ -403,6 +415,7 @@ def dump_controller_params(p) -> dict:
         **{k: float(getattr(est, k)) for k in _ESTIMATOR_FLOATS},
         **{k: _reverse(choices[k], getattr(est, k)) for k in choices},
         "underflow_reset": bool(est.underflow_reset), "stochastic_projection": bool(est.stochastic_projection),
+        **{k: [float(x) for x in getattr(est, k)] for k in _ESTIMATOR_STATE_LISTS},
         "a": _m(est.a), "b": _m(est.b), "c": _m(est.c),
         "mean": [_m(v) for v in est.mean],
         "covariance": [_m(c) for c in est.covariance],

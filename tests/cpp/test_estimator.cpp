@@ -147,11 +147,17 @@ TEST(Estimator, HotCallsAllocateNothing) {
   closed_loop.max_estimate_rate = 1.0;
   closed_loop.max_U_p_N = 1.0;
   closed_loop.max_U_v_N = 1.0;
+  closed_loop.response_window_s = 0.05;  // the instruction response: windows open and close below
+  closed_loop.response_mean = {0.0, 3.0, 0.5, 2.0};
   for (const EstimatorParams& p : {EstimatorParams::paper_defaults(), EstimatorParams::prototype_defaults(), closed_loop}) {
     ComplianceEstimator est(p);
     std::mt19937 rng(4);
     std::vector<EstimatorInput> inputs;
-    for (int k = 0; k < 100; ++k) inputs.push_back(random_input(rng));
+    for (int k = 0; k < 100; ++k) {
+      inputs.push_back(random_input(rng));
+      inputs.back().speaking = (k % 20) < 5;  // utterances and their response windows
+      inputs.back().rollout_impulse = rgc::Vec3(1.0, 0.5 * (k % 3), -0.2);
+    }
     rgc::test::MallocCounter count;
     double sink = 0.0;
     for (const auto& in : inputs) {
@@ -162,6 +168,7 @@ TEST(Estimator, HotCallsAllocateNothing) {
     }
     EXPECT_EQ(count.allocations(), 0u);
     EXPECT_TRUE(std::isfinite(sink));
+    if (p.response_window_s > 0.0) EXPECT_TRUE(std::isfinite(est.held_response()));  // the path ran
   }
 }
 

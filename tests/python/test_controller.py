@@ -35,10 +35,10 @@ def estimator_oracle(params):
     step = 1.0 / params.estimator.rate_hz
     acc = [0.0]
 
-    def estimate(dt, e, ed, F_h, U_p_prev, U_v_prev, speaking):
+    def estimate(dt, e, ed, F_h, U_p_prev, U_v_prev, speaking, rollout_impulse):
         acc[0] += dt
         while acc[0] >= step * (1.0 - 1e-9):
-            f.step(step, e, ed, F_h, U_p_prev, U_v_prev, speaking)
+            f.step(step, e, ed, F_h, U_p_prev, U_v_prev, speaking, rollout_impulse)
             acc[0] -= step
         acc[0] = max(acc[0], 0.0)
         return f.P_hat, f.V_hat, np.array(f.belief)

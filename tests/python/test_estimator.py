@@ -298,3 +298,99 @@ def test_transition_inputs_are_clamped_to_the_identified_range():
     edge = rgc.EstimatorInput(U_p_prev=[0, 10.0, 0], U_v_prev=[3.0, 0, 0])
     np.testing.assert_allclose(clamped.transition_matrix(0.01, big), free.transition_matrix(0.01, edge), atol=1e-15)
     assert np.max(np.abs(free.transition_matrix(0.01, big) - free.transition_matrix(0.01, edge))) > 1e-3
+
+
+def response_params(base=None, window=0.3):
+    p = base or rgc.EstimatorParams.paper_defaults()
+    p.response_window_s = window
+    p.response_smoothing = 0.5
+    # Per state (rgc order): V = 1 states expect a push along the instruction, V = 0 states none.
+    p.response_mean = [0.0, 4.0, 0.5, 3.0]
+    p.response_sd = [1.0, 2.0, 0.7, 1.5]
+    return p
+
+
+def speech_stream(rng, n, period=60, talk=20):
+    """Inputs at 100 Hz with an utterance of `talk` steps every `period` steps, each verbalising a
+    random rollout impulse; the force is random."""
+    out = []
+    imp = rng.normal(0, 1, 3)
+    for k in range(n):
+        if k % period == 0:
+            imp = rng.normal(0, 1, 3)
+        inp = random_input(rng)
+        inp["speaking"] = (k % period) < talk
+        inp["rollout_impulse"] = imp
+        out.append(inp)
+    return out
+
+
+def test_instruction_response_matches_the_oracle():
+    for which in ("paper", "prototype"):
+        params = closed_loop_options(response_params(getattr(rgc.EstimatorParams, f"{which}_defaults")()), max_U=1.0)
+        rng = np.random.default_rng(11)
+        est = rgc.ComplianceEstimator(params)
+        oracle = FilterOracle(OracleParams.of(params))
+        held_seen = 0
+        for inp in speech_stream(rng, 600):
+            est.filter_step(0.01, rgc.EstimatorInput(**inp))
+            oracle.step(0.01, **inp)
+            np.testing.assert_allclose(est.belief, oracle.belief, atol=1e-9, rtol=0)
+            h_o = oracle._response.held
+            assert (np.isnan(est.held_response) and np.isnan(h_o)) or est.held_response == pytest.approx(h_o, abs=1e-12)
+            held_seen += np.isfinite(h_o)
+        assert held_seen > 400  # the held response was in play for most of the stream
+
+
+def test_instruction_response_is_the_max_push_along_the_instruction_after_the_utterance():
+    # An utterance of 0.2 s verbalising +x; the force along x peaks at 3 N 0.1 s after it ends and
+    # is -5 N along y throughout (not along the instruction): h = 3 N after the 0.3 s window, not before.
+    p = response_params(window=0.3)
+    est = rgc.ComplianceEstimator(p)
+    held = []
+    for k in range(80):
+        t = 0.01 * k
+        Fx = 3.0 if abs(t - 0.30) < 1e-9 else 1.0
+        est.filter_step(0.01, rgc.EstimatorInput(F_h=[Fx, -5.0, 0.0], speaking=0.0 <= t < 0.2 - 1e-9,
+                                                 rollout_impulse=[2.0, 0.0, 0.0]))
+        held.append(est.held_response)
+    held = np.array(held)
+    assert np.all(np.isnan(held[:49])) and held[50] == pytest.approx(3.0)
+    # The next response is smoothed in: h + 0.5 (r - h).
+    for k in range(40):
+        est.filter_step(0.01, rgc.EstimatorInput(F_h=[-1.0, 0, 0], speaking=k < 10, rollout_impulse=[1.0, 0, 0]))
+    assert est.held_response == pytest.approx(3.0 + 0.5 * (-1.0 - 3.0))
+
+
+def test_instruction_response_moves_V_hat():
+    # The same error stream; responses like those of V = 1 states raise V_hat, responses like V = 0 lower it.
+    V = {}
+    for label, push in (("follows", 4.0), ("ignores", 0.0)):
+        p = response_params(window=0.5)
+        est = rgc.ComplianceEstimator(p)
+        rng = np.random.default_rng(3)
+        vs = []
+        for k in range(3000):
+            z = rng.normal(0, 0.02, 6)
+            spk = (k % 300) < 100
+            after = 100 <= (k % 300) < 150
+            est.filter_step(0.01, rgc.EstimatorInput(e=z[:3], ed=z[3:], F_h=[push if after else 0.0, 0, 0],
+                                                     speaking=spk, rollout_impulse=[1.0, 0, 0]))
+            vs.append(est.V_hat)
+        V[label] = np.mean(vs[600:])
+    assert V["follows"] > 0.8 and V["ignores"] < 0.2, V
+
+
+def test_instruction_response_validation():
+    p = response_params()
+    p.response_sd = [1.0, 0.0, 1.0, 1.0]
+    with pytest.raises(rgc.ConfigError, match="response_sd"):
+        rgc.ComplianceEstimator(p)
+    p = response_params()
+    p.response_smoothing = 0.0
+    with pytest.raises(rgc.ConfigError, match="response_smoothing"):
+        rgc.ComplianceEstimator(p)
+    with pytest.raises(rgc.ConfigError, match="response_mean"):
+        from rgc.config import load_controller_params
+
+        load_controller_params({"estimator": {"response_mean": [1.0, 2.0]}})

@@ -260,12 +260,19 @@ def test_builtin_exercise_is_the_documented_sweep():
 def test_calibration_runs_in_closed_loop_and_records_the_input_ranges():
     # Default: the adaptive controller with the annotation as its estimate; the ranges of |U_p|,
     # |U_v| it saw are stored, and |U_p| stays below the controller's guidance-force limit.
-    fast = {**FAST, "trial": {"time_limit_s": 3.0}, "sim": {"speech_engine": "offline"}}
+    fast = {**FAST, "trial": {"time_limit_s": 8.0}, "sim": {"speech_engine": "offline"}}
     cal = calibrate_estimator(fast, participants=1, seed=78)
     assert cal["calibration"]["condition"] == "adaptive_oracle"
     r = cal["calibration"]["ranges"]
     assert 0.0 <= r["U_p_N"]["p01"] <= r["U_p_N"]["p50"] <= r["U_p_N"]["p99"] <= r["U_p_N"]["max"] < 10.0
     assert r["U_v_N"]["max"] > 0.0
+    # The instruction response is fitted on the same rows (docs/estimator.md) and loads as estimator keys.
+    assert cal["response_window_s"] == 2.0 and len(cal["response_mean"]) == 4 and min(cal["response_sd"]) > 0
+    from rgc.config import load_controller_params
+
+    est = load_controller_params({"estimator": {k: cal[k] for k in ("features", "mean", "covariance", "response_window_s",
+                                                                    "response_smoothing", "response_mean", "response_sd")}}).estimator
+    assert list(est.response_mean) == pytest.approx(cal["response_mean"])
     with pytest.raises(rgc.ConfigError, match="calibration.condition"):
         calibrate_estimator(fast, participants=1, condition="verbal_only")
 

@@ -13,7 +13,8 @@ Two inputs come from elsewhere, because they are other components with their own
   computed by a `project(x) -> s` callable given to the constructor; gamma(s*), gamma'(s*) are then
   evaluated here from the spline coefficients;
 - the compliance estimate (P_hat, V_hat, belief) — passed to `step`, or produced by an `estimate`
-  callable ``estimate(dt, e, ed, F_h, U_p_prev, U_v_prev, speaking) -> (P_hat, V_hat, belief)``.
+  callable ``estimate(dt, e, ed, F_h, U_p_prev, U_v_prev, speaking, rollout_impulse) -> (P_hat, V_hat, belief)``
+  (rollout_impulse: the latest rollout's impulse, for the estimator's instruction response).
 The rollout's projections are this module's :func:`local_project`, the same warm-started Newton
 search as the C++ rollout (docs/controller.md).
 """
@@ -247,6 +248,7 @@ class ControllerOracle:
         self.xd_adm = None
         self.U_p_prev = np.zeros(3)
         self.U_v_prev = np.zeros(3)
+        self.last_impulse = np.zeros(3)
         self.port = self.ref = self.port_pending = self.ref_pending = 0.0
         self.tick = 0
         self.since_rollout = 0
@@ -358,7 +360,8 @@ class ControllerOracle:
         b = self.p["baseline"]
         if self.mode == "adaptive":
             if estimate is None:
-                estimate = self._estimate(dt, e, ed, F_h, self.U_p_prev, self.U_v_prev, speaking)
+                estimate = self._estimate(dt, e, ed, F_h, self.U_p_prev, self.U_v_prev, speaking,
+                                          self.last_impulse)
             P_hat, V_hat, belief = estimate
             c_p, c_v = _cost_law(self.p["allocation"], P_hat, V_hat)
             A_p, A_v = _weights(c_p, c_v, self.p["allocation"]["degenerate_sum"])
@@ -414,6 +417,7 @@ class ControllerOracle:
             if self.since_rollout == 0:
                 prof, imp = self.rollout(x, xd, s, self.passes.copy(), A_p, A_v)
                 out.update(rollout=prof, rollout_impulse=imp, rollout_updated=True)
+                self.last_impulse = np.asarray(imp, dtype=float).copy()
             self.since_rollout += 1
             if self.since_rollout >= r["every_k_ticks"]:
                 self.since_rollout = 0

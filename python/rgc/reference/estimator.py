@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.stats import multivariate_normal
+from scipy.stats import multivariate_normal, norm
 
 #: prototype state index r -> rgc index ((0,0), (1,0), (0,1), (1,1) -> 0, 2, 1, 3)
 PROTOTYPE_TO_RGC = np.array([0, 2, 1, 3])
@@ -47,6 +47,10 @@ class OracleParams:
     max_estimate_rate: float = 0.0
     max_U_p_N: float = 0.0
     max_U_v_N: float = 0.0
+    response_window_s: float = 0.0
+    response_smoothing: float = 0.5
+    response_mean: list = field(default_factory=lambda: [0.0] * 4)
+    response_sd: list = field(default_factory=lambda: [1.0] * 4)
 
     @classmethod
     def of(cls, p) -> "OracleParams":
@@ -62,7 +66,52 @@ class OracleParams:
             rate_hz=p.rate_hz, transition_dt_s=p.transition_dt_s, cov_scale_ref_dt=p.cov_scale_ref_dt,
             output_smoothing_rate=p.output_smoothing_rate,
             observation_time_constant_s=p.observation_time_constant_s, max_estimate_rate=p.max_estimate_rate,
-            max_U_p_N=p.max_U_p_N, max_U_v_N=p.max_U_v_N)
+            max_U_p_N=p.max_U_p_N, max_U_v_N=p.max_U_v_N,
+            response_window_s=p.response_window_s, response_smoothing=p.response_smoothing,
+            response_mean=list(p.response_mean), response_sd=list(p.response_sd))
+
+
+class InstructionResponse:
+    """The held instruction response h [N] (docs/estimator.md, "Instruction response"): at each
+    onset of speaking, the direction u of the latest rollout impulse is latched; from the end of the
+    utterance, for `window_s`, r = max F_h . u; then h = r (first) or h + smoothing (r - h). A new
+    onset closes an open window early. Also used by rgc.sim.calibration on telemetry rows."""
+
+    def __init__(self, window_s: float, smoothing: float) -> None:
+        self.window_s, self.smoothing = float(window_s), float(smoothing)
+        self.prev_speaking, self.u, self.left, self.r = False, None, None, -np.inf
+        self.held = np.nan
+
+    def _close(self) -> None:
+        if np.isfinite(self.r):
+            self.held = self.r if np.isnan(self.held) else self.held + self.smoothing * (self.r - self.held)
+        self.left = None
+
+    def step(self, dt: float, speaking: bool, rollout_impulse, F_h) -> float:
+        if speaking and not self.prev_speaking:
+            if self.left is not None:
+                self._close()
+            n = float(np.linalg.norm(rollout_impulse))
+            self.u = np.asarray(rollout_impulse, dtype=float) / n if n > 0 else None
+        if not speaking and self.prev_speaking and self.u is not None:
+            self.left, self.r = self.window_s, -np.inf
+        self.prev_speaking = bool(speaking)
+        if self.left is not None:
+            self.r = max(self.r, float(np.dot(F_h, self.u)))
+            self.left -= dt
+            if self.left <= 1e-9 * self.window_s:
+                self._close()
+        return self.held
+
+
+def held_responses(t, speaking, rollout_impulse, F_h, window_s: float, smoothing: float) -> np.ndarray:
+    """InstructionResponse over rows sampled at times t (e.g. telemetry at the filter's rate)."""
+    tracker = InstructionResponse(window_s, smoothing)
+    out = np.full(len(t), np.nan)
+    for k in range(len(t)):
+        dt = float(t[k] - t[k - 1]) if k else 0.0
+        out[k] = tracker.step(dt, bool(speaking[k]), rollout_impulse[k], F_h[k])
+    return out
 
 
 def fractional_power(T: np.ndarray, r: float, stochastic: bool = True) -> np.ndarray:
@@ -115,7 +164,7 @@ class FilterOracle:
         k = p.cov_scale_ref_dt / dt if p.cov_scale_ref_dt > 0 else 1.0
         return np.array([multivariate_normal(p.mean[i], k * p.covariance[i]).logpdf(z) for i in range(4)])  # Eq. (63)
 
-    def step(self, dt, e, ed, F_h, U_p_prev, U_v_prev, speaking=False):
+    def step(self, dt, e, ed, F_h, U_p_prev, U_v_prev, speaking=False, rollout_impulse=(0.0, 0.0, 0.0)):
         T = self.transition_matrix(dt, U_p_prev, U_v_prev, speaking)
         prior = self.belief @ T  # Eqs. (17)-(18): sum over X_{t-1}
         z = self.observation(e, ed, F_h, U_v_prev)
@@ -125,6 +174,13 @@ class FilterOracle:
             self._z = z if zf is None else zf + (1.0 - np.exp(-dt / tau)) * (z - zf)
             z = self._z
         ll = self.log_likelihoods(dt, e, ed, F_h, U_v_prev, z=z)
+        p = self.params
+        if p.response_window_s > 0:  # the held instruction response, one more independent observation
+            if getattr(self, "_response", None) is None:
+                self._response = InstructionResponse(p.response_window_s, p.response_smoothing)
+            h = self._response.step(dt, speaking, rollout_impulse, F_h)
+            if np.isfinite(h):
+                ll = ll + np.array([norm.logpdf(h, p.response_mean[i], p.response_sd[i]) for i in range(4)])
         lik = np.exp(ll - ll.max())
         post = lik * prior
         self.belief = post / post.sum()  # Eq. (19)

@@ -33,15 +33,21 @@ REGIMES = ((0, 0), (0, 1), (1, 0), (1, 1))
 def calibrate_estimator(config: Mapping[str, Any] | None = None, participants: int = 4, seed: int = 1_000_003,
                         population: Mapping[str, Any] | None = None, features: str = "error_vector",
                         condition: str = "adaptive_oracle", rate_hz: float = 100.0,
+                        response_window_s: float = 2.0, response_smoothing: float = 0.5,
                         progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
     """Observation model fitted on simulated annotated trials.
 
     ``config`` is a run_trial config (its ``learner`` section is replaced by each calibration
     participant). Returns the ``[estimator]`` entries ``features``, ``mean`` (4 x d, rgc state order)
     and ``covariance`` (4 x d x d), plus ``calibration`` (what was fitted on: participants, seed,
-    samples per state, log-likelihoods).
+    samples per state, log-likelihoods). With ``response_window_s`` > 0 (the default, 2 s) also the
+    instruction response (docs/estimator.md): ``response_window_s``, ``response_smoothing`` and the
+    per-state Gaussian of the held response, ``response_mean``, ``response_sd`` [N], fitted on the
+    same trials' rows (the held response computed from their speaking flag, rollout impulse and
+    F_h by rgc.reference.estimator.held_responses, as the filter computes it).
     """
     from rgc.identify.fits import features_of, fit_observations
+    from rgc.reference.estimator import held_responses
 
     from .trial import run_trial
 
@@ -52,8 +58,12 @@ def calibrate_estimator(config: Mapping[str, Any] | None = None, participants: i
     if condition not in ("adaptive_oracle", "baseline", "adaptive", "physical_only"):
         raise rgc.ConfigError(f"calibration.condition: must be adaptive_oracle, adaptive, baseline or physical_only, "
                               f"got {condition!r}")
+    if not (np.isfinite(response_window_s) and response_window_s >= 0):
+        raise rgc.ConfigError(f"calibration.response_window_s: must be >= 0 (0 = off), got {response_window_s}")
+    if not 0.0 < response_smoothing <= 1.0:
+        raise rgc.ConfigError(f"calibration.response_smoothing: must be in (0, 1], got {response_smoothing}")
     people = sample_participants(int(participants), int(seed), dict(population) if population else None)
-    zs, labels, U_p_norms, U_v_norms = [], [], [], []
+    zs, labels, U_p_norms, U_v_norms, responses = [], [], [], [], []
     total, done = len(people) * len(REGIMES), 0
     for person in people:
         for P, V in REGIMES:
@@ -73,6 +83,11 @@ def calibrate_estimator(config: Mapping[str, Any] | None = None, participants: i
             U_p_norms.append(np.linalg.norm(tel[["U_p_x", "U_p_y", "U_p_z"]].to_numpy(), axis=1))
             U_v_norms.append(np.linalg.norm(U_v, axis=1))
             labels.append(np.full(len(tel), 2 * P + V))
+            if response_window_s > 0:
+                responses.append(held_responses(
+                    tel["t"].to_numpy(), tel["speaking"].to_numpy() > 0.5,
+                    tel[["rollout_impulse_x", "rollout_impulse_y", "rollout_impulse_z"]].to_numpy(), F_h,
+                    response_window_s, response_smoothing))
             done += 1
             if progress is not None:
                 progress(done, total)
@@ -87,8 +102,24 @@ def calibrate_estimator(config: Mapping[str, Any] | None = None, participants: i
         return {"p01": float(np.percentile(x, 1)), "p50": float(np.percentile(x, 50)),
                 "p99": float(np.percentile(x, 99)), "max": float(np.max(x))}
 
+    response: dict[str, Any] = {}
+    if response_window_s > 0:
+        h, lab = np.concatenate(responses), np.concatenate(labels)
+        mean, sd, counts = [], [], []
+        for i, (P, V) in enumerate(REGIMES):
+            hi = h[(lab == i) & np.isfinite(h)]
+            if len(hi) < 2 or not np.std(hi) > 0:
+                raise rgc.ConfigError(f"calibration (condition {condition!r}): no instruction responses of state "
+                                      f"({P},{V}) to fit (the trials spoke too little: longer trials, or "
+                                      f"[controller.estimator] response_window_s = 0 to fit without it)")
+            mean.append(float(np.mean(hi)))
+            sd.append(float(np.std(hi, ddof=1)))
+            counts.append(int(len(hi)))
+        response = {"response_window_s": float(response_window_s), "response_smoothing": float(response_smoothing),
+                    "response_mean": mean, "response_sd": sd}
     return {
         "features": features,
+        **response,
         "mean": fit.mean.tolist(),
         "covariance": fit.covariance.tolist(),
         "calibration": {
@@ -96,5 +127,6 @@ def calibrate_estimator(config: Mapping[str, Any] | None = None, participants: i
             "samples_per_state": [int(c) for c in fit.counts],
             "log_likelihood": [float(v) for v in fit.log_likelihood],
             "ranges": {"U_p_N": summary(U_p_norms), "U_v_N": summary(U_v_norms)},
+            **({"response_samples_per_state": counts} if response_window_s > 0 else {}),
         },
     }

@@ -137,6 +137,16 @@ def estimator_features(controller: Mapping[str, Any]) -> str:
     return str(dump_controller_params(load_controller_params(copy.deepcopy(dict(controller))))["estimator"]["features"])
 
 
+def calibration_response_window(controller: Mapping[str, Any]) -> float:
+    """[s] the instruction-response window the calibration fits (docs/estimator.md): the
+    controller's ``[estimator] response_window_s`` when given, else 2 s for the paper preset and 0
+    (off: the authors' code had none) for ``defaults = "prototype"``."""
+    est = dict((controller or {}).get("estimator") or {})
+    if "response_window_s" in est:
+        return float(est["response_window_s"])
+    return 0.0 if (controller or {}).get("defaults") == "prototype" else 2.0
+
+
 def with_calibrated_estimator(cfg: Mapping[str, Any], out_dir: str, progress: bool = True) -> Mapping[str, Any]:
     """The config with the compliance filter's observation model fitted on simulated annotated
     trials (rgc.sim.calibrate_estimator, App. A.5), unless ``[study] calibrate_estimator`` is false or
@@ -161,12 +171,15 @@ def with_calibrated_estimator(cfg: Mapping[str, Any], out_dir: str, progress: bo
         fit = calibrate_estimator(base, participants=n, seed=int(s["seed"]) + 1_000_003,
                                   population=cfg.get("learner") or None,
                                   features=estimator_features(cfg.get("controller") or {}),
+                                  response_window_s=calibration_response_window(cfg.get("controller") or {}),
+                                  response_smoothing=float(est.get("response_smoothing", 0.5)),
                                   progress=lambda done, total: bar.update(done))
         write_json_atomic(path, fit)
     out = copy.deepcopy(dict(cfg))
     controller = dict(out.get("controller") or {})
     estimator = dict(controller.get("estimator") or {})
-    estimator.update({k: fit[k] for k in ("features", "mean", "covariance")})
+    estimator.update({k: fit[k] for k in ("features", "mean", "covariance", "response_window_s", "response_smoothing",
+                                          "response_mean", "response_sd") if k in fit})
     controller["estimator"] = estimator
     out["controller"] = controller
     return out
