@@ -103,20 +103,21 @@ def calibrate_estimator(config: Mapping[str, Any] | None = None, participants: i
                 "p99": float(np.percentile(x, 99)), "max": float(np.max(x))}
 
     response: dict[str, Any] = {}
+    counts: list[int] = []
     if response_window_s > 0:
         h, lab = np.concatenate(responses), np.concatenate(labels)
-        mean, sd, counts = [], [], []
-        for i, (P, V) in enumerate(REGIMES):
-            hi = h[(lab == i) & np.isfinite(h)]
-            if len(hi) < 2 or not np.std(hi) > 0:
-                raise rgc.ConfigError(f"calibration (condition {condition!r}): no instruction responses of state "
-                                      f"({P},{V}) to fit (the trials spoke too little: longer trials, or "
-                                      f"[controller.estimator] response_window_s = 0 to fit without it)")
-            mean.append(float(np.mean(hi)))
-            sd.append(float(np.std(hi, ddof=1)))
-            counts.append(int(len(hi)))
-        response = {"response_window_s": float(response_window_s), "response_smoothing": float(response_smoothing),
-                    "response_mean": mean, "response_sd": sd}
+        ok = np.isfinite(h)
+        counts = [int(np.sum(ok & (lab == i))) for i in range(len(REGIMES))]
+        if np.sum(ok) >= 2 and np.std(h[ok]) > 0:
+            # A state whose trials gave no response (short trials that spoke too little) gets the
+            # pooled Gaussian: the response then says nothing for or against that state alone.
+            pooled = (float(np.mean(h[ok])), float(np.std(h[ok], ddof=1)))
+            fits = [(float(np.mean(h[ok & (lab == i)])), float(np.std(h[ok & (lab == i)], ddof=1)))
+                    if counts[i] >= 2 and np.std(h[ok & (lab == i)]) > 0 else pooled for i in range(len(REGIMES))]
+            response = {"response_window_s": float(response_window_s), "response_smoothing": float(response_smoothing),
+                        "response_mean": [m for m, _ in fits], "response_sd": [sd for _, sd in fits]}
+        else:  # no responses at all: fitted without it (recorded)
+            response = {"response_window_s": 0.0}
     return {
         "features": features,
         **response,
@@ -127,6 +128,6 @@ def calibrate_estimator(config: Mapping[str, Any] | None = None, participants: i
             "samples_per_state": [int(c) for c in fit.counts],
             "log_likelihood": [float(v) for v in fit.log_likelihood],
             "ranges": {"U_p_N": summary(U_p_norms), "U_v_N": summary(U_v_norms)},
-            **({"response_samples_per_state": counts} if response_window_s > 0 else {}),
+            **({"response_samples_per_state": counts} if counts else {}),
         },
     }
