@@ -49,7 +49,9 @@ RGC_EXPOSE(guidance, 60) {
       .value("Running", GuidancePhase::Running)
       .value("Completed", GuidancePhase::Completed)
       .value("TimeLimit", GuidancePhase::TimeLimit)
-      .value("ProtectiveStop", GuidancePhase::ProtectiveStop);
+      .value("ProtectiveStop", GuidancePhase::ProtectiveStop)
+      .value("Stalled", GuidancePhase::Stalled);
+  m.attr("DEFAULT_TIME_LIMIT_S") = kDefaultTimeLimit_s;
 
   py::class_<GuidanceSessionParams>(m, "GuidanceSessionParams", "Parameters of the one guidance tick (docs/realtime.md)")
       .def(py::init<>())

@@ -99,6 +99,14 @@ py::dict histogram_dict(const LatencyHistogram& h) {
   d["p99.9_us"] = static_cast<double>(h.percentile(99.9).count()) / 1e3;
   d["max_us"] = static_cast<double>(h.max().count()) / 1e3;
   d["mean_us"] = h.mean_ns() / 1e3;
+  // Every non-empty bin as (lower_us, upper_us, count): the whole histogram, for tables and plots.
+  py::list bins;
+  for (int i = 0; i < LatencyHistogram::kBins; ++i) {
+    if (h.bin_count(i) == 0) continue;
+    bins.append(py::make_tuple(static_cast<double>(h.bin_lower(i).count()) / 1e3,
+                               static_cast<double>(h.bin_upper(i).count()) / 1e3, h.bin_count(i)));
+  }
+  d["bins"] = bins;
   return d;
 }
 

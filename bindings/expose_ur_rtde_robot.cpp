@@ -63,6 +63,7 @@ RGC_EXPOSE(ur_rtde_robot, 32) {
       .def_readwrite("max_tcp_angular_speed", &UrRtdeConfig::max_tcp_angular_speed, "[rad/s] beyond: sent as Stop")
       .def_readwrite("max_joint_speed", &UrRtdeConfig::max_joint_speed, "[rad/s] beyond: sent as Stop")
       .def_readwrite("max_acceleration", &UrRtdeConfig::max_acceleration, "[m/s^2] beyond: sent as Stop")
+      .def_readwrite("dry_run", &UrRtdeConfig::dry_run, "send SpeedL/SpeedJ with zero velocity (the arm does not move)")
       .def("validate", &UrRtdeConfig::validate, "raise rgc.ConfigError naming a bad field");
 
   m.def("ur_control_script", &ur_control_script, py::arg("config"),
@@ -98,6 +99,8 @@ RGC_EXPOSE(ur_rtde_robot, 32) {
           "the latest sample (waits at most read_wait_s for a fresh one)")
       .def("write_command", &UrRtdeRobot::write_command, py::arg("command"), py::call_guard<py::gil_scoped_release>())
       .def("stop", &UrRtdeRobot::stop, py::call_guard<py::gil_scoped_release>(), "send Stop (never raises)")
+      .def("zero_ft_sensor", &UrRtdeRobot::zero_ft_sensor, py::call_guard<py::gil_scoped_release>(),
+           "ask the program to zero the F/T sensor once (arm held stopped); check stillness first")
       .def_property_readonly("controller_version",
                              [](const UrRtdeRobot& r) {
                                const auto& v = r.controller_version();

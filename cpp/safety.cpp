@@ -210,12 +210,22 @@ GuardFault CommandGuard::check(RobotCommand& command, double dt) noexcept {
   const Vec3 v = command.twist_base.head<3>(), w = command.twist_base.tail<3>();
   if (v.norm() > params_.max_tcp_speed * (1.0 + kSlack)) return refuse(GuardFault::Speed);
   if (w.norm() > params_.max_tcp_angular_speed * (1.0 + kSlack)) return refuse(GuardFault::AngularSpeed);
-  // A change faster than the rate limit is refused unless it only slows down without turning
-  // (v . v_prev >= |v|^2: v is v_prev shrunk or with components cut, as the workspace clamp does at
-  // a face); the robot's own speedL acceleration bounds how hard that slowdown is executed.
+  // A change faster than the rate limit is refused unless the excess only slows down: per base axis,
+  // a component that keeps its sign and shrinks (or is cut to zero, as the workspace clamp does at
+  // a face) is braking and not counted; what is left of the change must be within the rate limit.
+  // So a face cutting the outward component while the rate limiter lets another one grow passes
+  // (measured: a person pushing into a face at 50 N had every trial end CommandRejected); a turn, a
+  // reversal or a jump in speed does not. The robot's own speedL acceleration bounds how hard a
+  // slowdown is executed.
   auto abrupt = [&](const Vec3& now, const Vec3& prev, double max_rate) {
-    if ((now - prev).norm() <= max_rate * dt * (1.0 + kSlack) + 1e-12) return false;
-    return now.dot(prev) < now.squaredNorm() * (1.0 - kSlack);
+    const double limit = max_rate * dt * (1.0 + kSlack) + 1e-12;
+    if ((now - prev).norm() <= limit) return false;
+    Vec3 rest = now - prev;
+    for (int i = 0; i < 3; ++i) {
+      const bool braking = now[i] * prev[i] >= 0.0 && std::abs(now[i]) <= std::abs(prev[i]);
+      if (braking) rest[i] = 0.0;
+    }
+    return rest.norm() > limit;
   };
   if (abrupt(v, last_twist_.head<3>(), params_.max_tcp_acceleration)) return refuse(GuardFault::Acceleration);
   if (abrupt(w, last_twist_.tail<3>(), params_.max_tcp_angular_acceleration)) {

@@ -79,6 +79,8 @@ void GuidanceSession::tick(const RobotState& raw, double dt, bool speaking, Robo
     phase_ = GuidancePhase::ProtectiveStop;
   } else if (phase_ == GuidancePhase::Running && out_.completed) {
     phase_ = GuidancePhase::Completed;
+  } else if (phase_ == GuidancePhase::Running && out_.stalled) {
+    phase_ = GuidancePhase::Stalled;
   } else if (phase_ == GuidancePhase::Running && t_ >= params_.time_limit_s - 1e-12) {
     phase_ = GuidancePhase::TimeLimit;
   }
@@ -199,7 +201,9 @@ TickAction SessionTask::tick(const TickContext& ctx, const RobotState& state, Ro
     record(row_);
     if (!rows_->try_push(row_)) rows_dropped_.fetch_add(1, std::memory_order_relaxed);
   }
-  if (k % snapshot_every_ == snapshot_every_ - 1 || ended) {
+  // Ticks 0, n, 2n, ...: the simulator's speech decisions come after the same ticks (rgc.sim.run_trial
+  // advances one tick, then chunks of n), and the rollout (every_k_ticks = n from tick 0) is this tick's.
+  if (k % snapshot_every_ == 0 || ended) {
     const ControllerOutput& o = session_.output();
     SpeechSnapshot& s = snapshot_;
     s.t = session_.t();
@@ -232,6 +236,7 @@ const char* to_string(GuidancePhase phase) noexcept {
     case GuidancePhase::Completed: return "completed";
     case GuidancePhase::TimeLimit: return "time_limit";
     case GuidancePhase::ProtectiveStop: return "protective_stop";
+    case GuidancePhase::Stalled: return "stalled";
   }
   return "unknown";
 }

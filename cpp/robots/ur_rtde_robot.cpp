@@ -40,6 +40,7 @@ constexpr std::uint8_t kPause = 'P';
 constexpr int kSafetyNormal = 1, kSafetyReduced = 2, kSafetySystemEmergency = 6, kSafetyRobotEmergency = 7;
 constexpr std::uint32_t kRuntimePlaying = 2;
 constexpr std::int32_t kKindEnd = -1;
+constexpr std::int32_t kKindZeroFt = 3;  // the program's zero_ftsensor() branch (ur_script.cpp)
 
 // Output recipe: the names (the last one gets the register number appended) and their types.
 const char* const kOutputTypes[] = {"DOUBLE",   "VECTOR6D", "VECTOR6D", "VECTOR6D", "VECTOR6D", "VECTOR6D",
@@ -454,6 +455,9 @@ void UrRtdeRobot::write_command(const RobotCommand& c) {
       if (!(a > 0.0)) a = k.stop_acceleration;
       break;
   }
+  if (ok && k.dry_run && kind != static_cast<std::int32_t>(CommandKind::Stop)) {
+    for (double& x : v) x = 0.0;  // the dry run: what was asked is in the caller's telemetry
+  }
   if (!ok) {
     ++stats_.rejected_commands;
     kind = static_cast<std::int32_t>(CommandKind::Stop);
@@ -461,6 +465,12 @@ void UrRtdeRobot::write_command(const RobotCommand& c) {
     a = k.stop_acceleration;
   }
   send_input(kind, v, a);
+}
+
+void UrRtdeRobot::zero_ft_sensor() {
+  if (fd_ < 0 || !control_) throw RealtimeError("UR RTDE: zero_ft_sensor needs connect(control=true)");
+  const double zeros[6] = {};
+  send_input(kKindZeroFt, zeros, config_.stop_acceleration);
 }
 
 void UrRtdeRobot::stop() noexcept {

@@ -8,7 +8,8 @@ namespace rgc {
 
 std::string ur_control_script(const UrRtdeConfig& c) {
   // Registers from register_base: int b = counter (watchdog kick), int b+1 = command kind
-  // (rgc::CommandKind: 0 Stop, 1 SpeedL, 2 SpeedJ; < 0 ends the program), double b..b+5 = twist
+  // (rgc::CommandKind: 0 Stop, 1 SpeedL, 2 SpeedJ; 3 zero the F/T sensor, once, arm held; < 0 ends the
+  // program), double b..b+5 = twist
   // [m/s, rad/s] or joint speeds [rad/s], double b+6 = acceleration; output int b = the last
   // counter value the program saw (the acknowledgement the host times its round trip with).
   // One iteration of the loop is one controller step: speedl / speedj with t = get_steptime()
@@ -33,6 +34,7 @@ std::string ur_control_script(const UrRtdeConfig& c) {
       "  last = read_input_integer_register(RGC_COUNTER_REG)\n"
       "  silent = 0.0\n"
       "  stopped = False\n"
+      "  zeroed = False\n"
       "  running = True\n"
       "  while running:\n"
       "    counter = read_input_integer_register(RGC_COUNTER_REG)\n"
@@ -56,17 +58,30 @@ std::string ur_control_script(const UrRtdeConfig& c) {
       "read_input_float_register(RGC_FLOAT_REG + 4), read_input_float_register(RGC_FLOAT_REG + 5)]\n"
       "      speedl(xd, acc, get_steptime())\n"
       "      stopped = False\n"
+      "      zeroed = False\n"
       "    elif kind == 2:\n"
       "      qd = [read_input_float_register(RGC_FLOAT_REG), read_input_float_register(RGC_FLOAT_REG + 1), "
       "read_input_float_register(RGC_FLOAT_REG + 2), read_input_float_register(RGC_FLOAT_REG + 3), "
       "read_input_float_register(RGC_FLOAT_REG + 4), read_input_float_register(RGC_FLOAT_REG + 5)]\n"
       "      speedj(qd, acc, get_steptime())\n"
       "      stopped = False\n"
+      "      zeroed = False\n"
+      "    elif kind == 3:\n"
+      "      if not stopped:\n"
+      "        stopl(acc)\n"
+      "        stopped = True\n"
+      "      end\n"
+      "      if not zeroed:\n"
+      "        zero_ftsensor()\n"
+      "        zeroed = True\n"
+      "      end\n"
+      "      sync()\n"
       "    else:\n"
       "      if not stopped:\n"
       "        stopl(acc)\n"
       "        stopped = True\n"
       "      end\n"
+      "      zeroed = False\n"
       "      sync()\n"
       "    end\n"
       "  end\n"

@@ -6,6 +6,12 @@
 
 #include "rgc/error.hpp"
 
+static_assert(static_cast<int>(rgc::sim::SessionPhase::Stalled) == static_cast<int>(rgc::GuidancePhase::Stalled) &&
+                  static_cast<int>(rgc::sim::SessionPhase::ProtectiveStop) == static_cast<int>(rgc::GuidancePhase::ProtectiveStop) &&
+                  static_cast<int>(rgc::sim::SessionPhase::TimeLimit) == static_cast<int>(rgc::GuidancePhase::TimeLimit) &&
+                  static_cast<int>(rgc::sim::SessionPhase::Completed) == static_cast<int>(rgc::GuidancePhase::Completed),
+              "SessionPhase mirrors GuidancePhase");
+
 namespace rgc::sim {
 
 const std::array<const char*, kTelemetryColumns> kTelemetryColumnNames = {
@@ -160,15 +166,8 @@ void SimulationSession::tick() noexcept {
   robot_.set_external_wrench(wrench);  // its F/T reading (a velocity-servoed arm is not moved by it)
   robot_.step(dt_);
   // 6. Record, advance time, check the end of the trial.
-  if (guidance_.safety().stopped()) {
-    phase_ = SessionPhase::ProtectiveStop;
-  } else if (out_.completed) {
-    phase_ = SessionPhase::Completed;
-  } else if (out_.stalled) {
-    phase_ = SessionPhase::Stalled;
-  } else if (t_ + dt_ >= params_.time_limit_s - 1e-12) {
-    phase_ = SessionPhase::TimeLimit;
-  }
+  // The end of the trial is the one tick's (GuidanceSession: stop > completed > stalled > time limit).
+  phase_ = static_cast<SessionPhase>(guidance_.phase());
   record();
   t_ += dt_;
   ++ticks_;

@@ -23,22 +23,28 @@
 
 namespace rgc {
 
+/// [s] The time limit of a trial, simulated or on the robot, declared once: a trial not completed by
+/// then ends with phase TimeLimit (Python: rgc.sim.trial.TRIAL_DEFAULTS["time_limit_s"] reads it).
+inline constexpr double kDefaultTimeLimit_s = 45.0;
+
 /// Parameters of the guidance tick besides the controller's.
 struct GuidanceSessionParams {
   double orientation_gain = 1.0;  ///< [1/s] orientation hold gain k (0 = send no angular velocity)
-  double time_limit_s = 45.0;     ///< [s] the trial ends here if the exercise is not completed
+  double time_limit_s = kDefaultTimeLimit_s;  ///< [s] the trial ends here if the exercise is not completed
   SafetyParams safety;
   CeilingPolicy safety_ceilings = CeilingPolicy::Enforce;  ///< Override only from --override-safety-limits
   /// \throws ConfigError naming the field.
   void validate() const;
 };
 
-/// How far a session is (the simulator's SessionPhase values).
+/// How far a session is (the simulator's SessionPhase values: the tick decides the end of a trial
+/// for the simulator and the robot alike).
 enum class GuidancePhase : std::uint8_t {
   Running = 0,
-  Completed = 1,
-  TimeLimit = 2,
-  ProtectiveStop = 3,
+  Completed = 1,       ///< all repetitions done (the controller's pass tracker)
+  TimeLimit = 2,       ///< time_limit_s reached first
+  ProtectiveStop = 3,  ///< the safety layer latched a stop (or the last check refused a command)
+  Stalled = 4,         ///< no progress for ends.stall_time_s (ControllerOutput::stalled)
 };
 
 /// The one guidance tick. One per trial; not thread-safe (the loop thread owns it).

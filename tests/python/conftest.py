@@ -37,7 +37,8 @@ def pytest_collection_modifyitems(config, items):
         return
     skip = pytest.mark.skip(reason="needs a real robot: pass --robot-ip IP")
     for item in items:
-        if "hardware" in item.keywords:
+        if item.get_closest_marker("hardware") is not None:  # the marker, not any keyword: a checkout
+            # in a folder named "hardware" made every test's keywords contain it
             item.add_marker(skip)
 
 

@@ -89,8 +89,10 @@ def test_session_loop_rows_have_the_simulators_columns(setup):
     for name in ("F_h_true_x", "F_verbal_y", "x_intent_z", "learner_saturated", "ik_scale"):
         assert np.all(np.isnan(cols[name])), name  # the robot cannot know the simulated learner
     assert cols["phase"][-1] == int(rgc.GuidancePhase.TimeLimit)
-    snap = loop.pop_snapshot()  # nobody read them during the run: the queue kept the first 8 of 10
-    assert snap is not None and snap["t"] == pytest.approx(0.8) and snap["rollout"].shape[1] == 3
+    # snapshots after ticks 0, 50, 100, ... (where the simulator's speech decisions come); nobody read
+    # them during the run: the queue kept the first 8 of 11, the newest of those is tick 350's
+    snap = loop.pop_snapshot()
+    assert snap is not None and snap["t"] == pytest.approx(0.702) and snap["rollout"].shape[1] == 3
 
 
 def test_supervisor_stops_the_arm_when_python_falls_silent(setup):

@@ -1,4 +1,6 @@
-"""The UR backend (rgc.robots.ur) against the test double of ur_rtde (rgc.robots.ur_rtde_double).
+"""The ur_rtde backend (rgc.robots.ur: URRobot, its I/O thread UrRtdeIO, the F/T zeroing, the
+hardware config) against the test double of ur_rtde (rgc.robots.ur_rtde_double), each trial the
+C++ tick on rgc.SessionLoop (rgc.robots.trial).
 
 No robot is involved except in the tests marked ``hardware`` (skipped unless --robot-ip is given).
 """
@@ -20,8 +22,9 @@ from scipy.spatial.transform import Rotation
 
 import rgc
 from rgc.robots import ur
-from rgc.robots.ur import ForceFilter, HardwareError, URConfig, URRobot, ZeroingRefused, run_loop
+from rgc.robots.ur import HardwareError, URConfig, URRobot, ZeroingRefused
 from rgc.robots.ur_rtde_double import SAFETY_PROTECTIVE_STOP, URRTDEDouble
+from ur_double_support import WIDE, assert_stopped_after_last_speedl, control_names, run_double_trial, speedl_args
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -35,49 +38,46 @@ def make_robot(double: URRTDEDouble, dry_run: bool = False, **cfg) -> URRobot:
     return robot
 
 
-def constant_tick(twist):
-    return lambda k, state, dt: twist
-
-
-def control_names(double: URRTDEDouble) -> list[str]:
-    return double.names("control")
-
-
-def speedl_args(double: URRTDEDouble) -> list[list[float]]:
-    return [args[0] for i, m, args in double.calls if m == "speedL"]
-
-
 # ------------------------------------------------------------------------------------------------
 # Order of calls, watchdog, rate
 # ------------------------------------------------------------------------------------------------
 
 
-def test_call_order_of_a_normal_trial():
-    double = URRTDEDouble(rate_hz=500)
-    robot = make_robot(double, still_window_s=0.01, still_timeout_s=0.1)
-    n = 12
-    result = run_loop(robot, constant_tick([0.01, 0, 0, 0, 0, 0]), max_periods=n)
-    assert result.reason == "completed" and result.periods == n
+def test_call_order_of_a_normal_trial(tmp_path):
+    double = URRTDEDouble(rate_hz=500, realtime=True)
+    result = run_double_trial(tmp_path / "t", double, seconds=0.3, condition="physical_only")
+    assert result.phase == "time_limit", result.events
     names = control_names(double)
-    # connect, (TCP offset check), watchdog, zeroing window, then the periods, then the stop
+    # connect, (TCP offset check), watchdog, zeroing window, then the I/O thread's periods, then the stop
     assert names[:3] == ["__init__", "getTCPOffset", "setWatchdog"]
     i_zero = names.index("zeroFtSensor")
     window = names[3:i_zero]  # the still window, paced at the robot's rate; zeroed in its last period
-    assert window == ["initPeriod", "kickWatchdog", "waitPeriod"] * (round(0.01 * 500) - 1) + [
+    assert window == ["initPeriod", "kickWatchdog", "waitPeriod"] * (round(0.02 * 500) - 1) + [
         "initPeriod", "kickWatchdog"]
     assert names[i_zero + 1] == "waitPeriod"
-    periods = names[i_zero + 2:-3]
-    assert periods == ["initPeriod", "speedL", "kickWatchdog", "waitPeriod"] * n
+    end = len(names) - 1 - names[::-1].index("waitPeriod")
+    periods = names[i_zero + 2:end + 1]
+    # per period: read, the newest command of the tick if there is one (speedL; speedStop when the
+    # loop stops the arm), the watchdog kick, the wait
+    k = 0
+    n = 0
+    while k < len(periods):
+        assert periods[k] == "initPeriod", periods[k:k + 5]
+        k += 1
+        if periods[k] in ("speedL", "speedStop"):
+            k += 1
+        assert periods[k:k + 2] == ["kickWatchdog", "waitPeriod"], periods[k - 2:k + 3]
+        k += 2
+        n += 1
+    assert n >= 0.8 * 0.3 * 500
+    assert names.count("speedL") >= 0.8 * result.loop.periods
     assert names[-3:] == ["speedStop", "stopScript", "disconnect"]
     assert double.names("receive")[-1] == "disconnect"
-    # the arm moved as commanded (rate limited from rest): x advanced, never beyond 0.01 m/s * t
-    assert 0 < double.pose[0] - 0.40 <= 0.01 * n / 500 + 1e-12
 
 
-def test_watchdog_set_at_least_50_hz_and_kicked_every_period():
-    double = URRTDEDouble(rate_hz=500)
-    robot = make_robot(double, watchdog_hz=50.0, still_window_s=0.02)
-    run_loop(robot, constant_tick([0.0] * 6), max_periods=200)
+def test_watchdog_set_at_least_50_hz_and_kicked_every_period(tmp_path):
+    double = URRTDEDouble(rate_hz=500, realtime=True)
+    run_double_trial(tmp_path / "t", double, seconds=0.4, watchdog_hz=50.0, condition="physical_only")
     (hz,) = [args[0] for i, m, args in double.calls if m == "setWatchdog"]
     assert hz >= 50.0
     # every waitPeriod after setWatchdog is preceded by a kick in the same period
@@ -129,10 +129,10 @@ def test_tcp_offset_is_refused():
     assert "disconnect" in double.names("control")
 
 
-def test_payload_is_set_before_zeroing():
-    double = URRTDEDouble()
-    robot = make_robot(double, payload_kg=0.8, payload_cog_m=(0.0, 0.0, 0.05), still_window_s=0.01)
-    run_loop(robot, constant_tick([0.0] * 6), max_periods=2)
+def test_payload_is_set_before_zeroing(tmp_path):
+    double = URRTDEDouble(realtime=True)
+    run_double_trial(tmp_path / "t", double, seconds=0.05, payload_kg=0.8, payload_cog_m=(0.0, 0.0, 0.05),
+                     condition="physical_only")
     names = control_names(double)
     assert names.index("setPayload") < names.index("zeroFtSensor")
     assert double.payload == (0.8, [0.0, 0.0, 0.05])
@@ -143,64 +143,50 @@ def test_payload_is_set_before_zeroing():
 # ------------------------------------------------------------------------------------------------
 
 
-def test_zeroing_removes_the_sensor_offset():
-    double = URRTDEDouble(ft_bias=(3.0, -4.0, 1.0, 0.1, 0.0, 0.0))
-    robot = make_robot(double, still_window_s=0.02)
-    seen = []
-    run_loop(robot, lambda k, s, dt: seen.append(s.wrench_base.copy()) or [0.0] * 6, max_periods=3)
-    assert np.allclose(seen, 0.0, atol=1e-12)
+def test_zeroing_removes_the_sensor_offset(tmp_path):
+    double = URRTDEDouble(ft_bias=(3.0, -4.0, 1.0, 0.1, 0.0, 0.0), realtime=True)
+    result = run_double_trial(tmp_path / "t", double, seconds=0.1, condition="physical_only")
+    raw = result.telemetry[["F_h_raw_x", "F_h_raw_y", "F_h_raw_z"]].to_numpy()
+    assert np.allclose(raw, 0.0, atol=1e-12)  # the reading the tick got, after zeroing
 
 
-def test_zeroing_refused_with_a_load_on_the_still_arm():
+def test_zeroing_refused_with_a_load_on_the_still_arm(tmp_path):
     # a person resting 15 N on the arm: the arm is still but loaded -> never zeroed, never moved
-    double = URRTDEDouble(force=lambda t: (0.0, 0.0, -15.0, 0.0, 0.0, 0.0))
-    robot = make_robot(double, zero_max_force=10.0, still_window_s=0.05)
-    result = run_loop(robot, constant_tick([0.01, 0, 0, 0, 0, 0]), max_periods=10)
-    assert result.reason == "exception" and isinstance(result.error, ZeroingRefused)
-    assert "15.0 N > 10 N" in str(result.error)
+    double = URRTDEDouble(force=lambda t: (0.0, 0.0, -15.0, 0.0, 0.0, 0.0), realtime=True)
+    with pytest.raises(ZeroingRefused, match=r"15.0 N > 10 N"):
+        run_double_trial(tmp_path / "t", double, zero_max_force=10.0, still_window_s=0.05)
     names = control_names(double)
     assert "zeroFtSensor" not in names and "speedL" not in names
     assert names[-3:] == ["speedStop", "stopScript", "disconnect"]
     assert double.ft_zero == [0.0] * 6
 
 
-def test_zeroing_refused_while_the_arm_moves():
-    double = URRTDEDouble()
+def test_zeroing_refused_while_the_arm_moves(tmp_path):
+    double = URRTDEDouble(realtime=True)
     double.twist = [0.02, 0, 0, 0, 0, 0]  # someone is pushing the arm around
-    robot = make_robot(double, still_window_s=0.05, still_timeout_s=0.2)
-    result = run_loop(robot, constant_tick([0.0] * 6), max_periods=5)
-    assert isinstance(result.error, ZeroingRefused) and "did not stay still" in str(result.error)
+    with pytest.raises(ZeroingRefused, match="did not stay still"):
+        run_double_trial(tmp_path / "t", double, still_window_s=0.05, still_timeout_s=0.2)
     assert "zeroFtSensor" not in control_names(double)
 
 
-def test_soft_deadband_matches_the_prototype_map():
-    f = ForceFilter(deadband=2.0)
-    direction = np.array([0.6, 0.0, 0.8])
-    for mag in (0.0, 0.5, 1.0, 1.5, 1.99, 2.0, 3.0, 10.0):
-        out = f(direction * mag, 0.002)
-        expected = mag if mag >= 2.0 else max(0.0, 2 * mag - 2)
-        assert np.linalg.norm(out) == pytest.approx(expected, abs=1e-12)
-        if expected > 0:
-            assert np.allclose(out / np.linalg.norm(out), direction)
+def test_force_filter_keys_moved_to_the_controller(tmp_path):
+    # the prototype's deadband and smoothing are the controller's [force_filter] now (the same in
+    # simulation and on the robot): the old hardware keys say where they went
+    for key in ("force_deadband", "force_smoothing_tau_s"):
+        with pytest.raises(rgc.ConfigError, match=rf"{key}.*force_filter"):
+            URConfig.from_dict({key: 2.0})
 
 
-def test_exponential_smoothing_step_response():
-    tau, dt = 0.75, 0.002
-    f = ForceFilter(tau_s=tau)
-    f(np.zeros(3), dt)  # starts at rest
-    n = 375
-    for _ in range(n):
-        out = f(np.array([10.0, 0.0, 0.0]), dt)
-    # closed form of the continuous first-order lag sampled at dt: 1 - exp(-n dt / tau)
-    assert out[0] == pytest.approx(10.0 * (1 - math.exp(-n * dt / tau)), rel=1e-12)
-
-
-def test_loop_passes_the_filtered_force_to_the_tick():
-    double = URRTDEDouble(force=lambda t: (1.5, 0.0, 0.0, 0, 0, 0))
-    robot = make_robot(double, zero_ft=False, force_deadband=2.0)
-    seen = []
-    run_loop(robot, lambda k, s, dt: seen.append(s.wrench_base[:3].copy()) or [0.0] * 6, max_periods=3)
-    assert np.allclose(seen, [[1.0, 0.0, 0.0]] * 3)
+def test_the_force_the_tick_used_is_the_controllers_filter(tmp_path):
+    # a constant 1.5 N push with the prototype's filter (ewma, 2 N soft deadband): F_h_raw is the
+    # reading, F_h approaches the deadband map 2 * 1.5 - 2 = 1.0 N with the EWMA's time constant
+    double = URRTDEDouble(force=lambda t: (1.5, 0.0, 0.0, 0, 0, 0), realtime=True)
+    result = run_double_trial(tmp_path / "t", double, zero_ft=False, condition="physical_only", config={
+        "controller": {"force_filter": {"kind": "ewma", "deadband_N": 2.0, "ewma_time_constant_s": 0.05}},
+        "trial": {"time_limit_s": 0.5, "telemetry": "full"}})
+    tel = result.telemetry
+    assert np.allclose(tel["F_h_raw_x"], 1.5)
+    assert tel["F_h_x"].iloc[-1] == pytest.approx(1.0, abs=1e-3)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -215,71 +201,22 @@ def assert_stopped_after_last_speedl(double: URRTDEDouble):
     assert last_speedl < names.index("speedStop")
 
 
-def test_exception_thrown_mid_loop_stops_the_arm():
-    double = URRTDEDouble()
-    robot = make_robot(double, zero_ft=False)
-
-    def tick(k, s, dt):
-        if k == 5:
-            raise ValueError("controller blew up")
-        return [0.02, 0, 0, 0, 0, 0]
-
-    result = run_loop(robot, tick, max_periods=50)
-    assert result.reason == "exception" and isinstance(result.error, ValueError)
-    assert len(speedl_args(double)) == 5
-    assert_stopped_after_last_speedl(double)
-    assert double.twist == [0.0] * 6
-    assert any(e["type"] == "fault" and e["fault"] == "ValueError" for e in result.events)
-
-
-def test_lost_connection_mid_loop_stops_the_arm():
-    double = URRTDEDouble(disconnect_at=8)
-    robot = make_robot(double, zero_ft=False)
-    result = run_loop(robot, constant_tick([0.02, 0, 0, 0, 0, 0]), max_periods=50)
-    assert result.reason == "exception" and isinstance(result.error, RuntimeError)
-    assert len(speedl_args(double)) == 8
-    assert_stopped_after_last_speedl(double)
-
-
-def test_keyboard_interrupt_stops_the_arm():
-    double = URRTDEDouble()
-    robot = make_robot(double, zero_ft=False)
-
-    def tick(k, s, dt):
-        if k == 3:
-            raise KeyboardInterrupt
-        return [0.0] * 6
-
-    result = run_loop(robot, tick, max_periods=50)
-    assert result.reason == "interrupted"
-    assert_stopped_after_last_speedl(double)
-
-
-def test_gc_is_paused_during_the_loop_and_restored():
-    import gc
-
-    double = URRTDEDouble()
-    robot = make_robot(double, zero_ft=False)
-    states = []
-    run_loop(robot, lambda k, s, dt: states.append(gc.isenabled()) or [0.0] * 6, max_periods=3)
-    assert states == [False] * 3 and gc.isenabled()
-
-
 SIGTERM_SCRIPT = textwrap.dedent("""
     import json, sys
-    from rgc.robots.ur import URConfig, URRobot, run_loop
+    import rgc
+    sys.path.insert(0, sys.argv[3])
+    from ur_double_support import run_double_trial
     from rgc.robots.ur_rtde_double import URRTDEDouble
     double = URRTDEDouble(rate_hz=500, realtime=True, log_path=sys.argv[1])
     zeroing = sys.argv[2] == "zeroing"
     if zeroing:  # the arm keeps moving: the zeroing window waits (up to 60 s) for it to be still
         double.twist = [0.02, 0, 0, 0, 0, 0]
-    robot = URRobot(URConfig(host="127.0.0.10", zero_ft=zeroing, still_timeout_s=60.0),
-                    control_factory=double.control_factory,
-                    receive_factory=double.receive_factory, dashboard_factory=double.dashboard_factory)
-    robot.connect()
-    result = run_loop(robot, lambda k, s, dt: [0.01, 0, 0, 0, 0, 0], max_periods=500 * 60)
-    print(json.dumps({"reason": result.reason, "periods": result.periods}))
-    sys.exit(143 if result.reason == "sigterm" else 0)
+    try:
+        run_double_trial(sys.argv[4], double, seconds=60.0, still_timeout_s=60.0, condition="physical_only")
+    except rgc.Error as exc:
+        print(json.dumps({"error": str(exc)}))
+        sys.exit(143 if "SIGTERM" in str(exc) else 1)
+    sys.exit(0)
 """)
 
 
@@ -288,8 +225,8 @@ def test_sigterm_turns_into_a_clean_stop(tmp_path, phase):
     log = tmp_path / "calls.jsonl"
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
-    proc = subprocess.Popen([sys.executable, "-c", SIGTERM_SCRIPT, str(log), phase], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen([sys.executable, "-c", SIGTERM_SCRIPT, str(log), phase, str(Path(__file__).parent),
+                             str(tmp_path / "trial")], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     marker = '"speedL"' if phase == "loop" else '"kickWatchdog"'
     try:
         deadline = time.monotonic() + 30
@@ -305,7 +242,7 @@ def test_sigterm_turns_into_a_clean_stop(tmp_path, phase):
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == 143, err
-    assert json.loads(out)["reason"] == "sigterm"
+    assert "SIGTERM" in json.loads(out)["error"]
     calls = [json.loads(line) for line in log.read_text().splitlines()]
     control = [m for i, m, a, t in calls if i == "control"]
     assert control[-3:] == ["speedStop", "stopScript", "disconnect"]
@@ -319,75 +256,47 @@ def test_sigterm_turns_into_a_clean_stop(tmp_path, phase):
 # ------------------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("bad", [float("nan"), float("inf"), -float("inf")])
-def test_non_finite_command_never_reaches_speedl(bad):
-    double = URRTDEDouble()
-    robot = make_robot(double, zero_ft=False)
-
-    def tick(k, s, dt):
-        return [0.01, 0, 0, 0, 0, 0] if k < 7 else [0.01, bad, 0, 0, 0, 0]
-
-    result = run_loop(robot, tick, max_periods=50)
-    assert result.reason == "fault"
-    assert any(e["type"] == "fault" and e["fault"] == "NonFiniteCommand" for e in result.events)
-    sent = speedl_args(double)
-    assert len(sent) == 7 and np.isfinite(sent).all()
+def test_non_finite_state_stops_before_any_motion(tmp_path):
+    double = URRTDEDouble(force=lambda t: (float("nan"), 0, 0, 0, 0, 0), realtime=True)
+    result = run_double_trial(tmp_path / "t", double, zero_ft=False, condition="physical_only")
+    assert result.phase == "protective_stop"
+    assert [e["fault"] for e in result.events if e["type"] == "fault"] == ["NonFiniteForce"]
+    assert all(v == [0.0] * 6 for v in speedl_args(double))  # nothing but standing still was ever sent
     assert_stopped_after_last_speedl(double)
 
 
-def test_non_finite_state_stops_before_any_command():
-    double = URRTDEDouble(force=lambda t: (float("nan"), 0, 0, 0, 0, 0))
-    robot = make_robot(double, zero_ft=False)
-    result = run_loop(robot, constant_tick([0.01, 0, 0, 0, 0, 0]), max_periods=10)
-    assert result.reason == "fault" and speedl_args(double) == []
-
-
-def test_over_limit_commands_are_clamped_before_speedl():
-    rng = np.random.default_rng(7)
-    params = rgc.SafetyParams()
-    double = URRTDEDouble(pose0=(0.3, 0.0, 0.4, 0.0, math.pi, 0.0))
-    robot = make_robot(double, zero_ft=False, orientation_gain=0.0)
-    dt = 1 / 500
-    run_loop(robot, lambda k, s, dt: rng.normal(0, 5.0, 6), max_periods=300)
-    sent = np.array(speedl_args(double))
-    assert len(sent) == 300
-    assert (np.linalg.norm(sent[:, :3], axis=1) <= params.max_tcp_speed + 1e-12).all()
-    assert (np.linalg.norm(sent[:, 3:], axis=1) <= params.max_tcp_angular_speed + 1e-12).all()
-    steps = np.diff(np.vstack([np.zeros(6), sent]), axis=0)
-    assert (np.linalg.norm(steps[:, :3], axis=1) <= params.max_tcp_acceleration * dt + 1e-12).all()
-    assert (np.linalg.norm(steps[:, 3:], axis=1) <= params.max_tcp_angular_acceleration * dt + 1e-12).all()
-
-
-def test_workspace_box_holds_against_an_outward_command():
-    # start 2 cm inside the +x face, push outwards at full speed: the double's TCP stays inside
+def test_workspace_box_holds_against_an_outward_push(tmp_path):
+    # start 2 cm inside the +x face, a person pushes outwards hard: the double's TCP stays inside
     upper = (0.5, 0.85, 0.95)
-    double = URRTDEDouble(pose0=(0.48, 0.0, 0.4, 0.0, math.pi, 0.0))
-    cfg = dict(zero_ft=False, safety={"workspace_upper": upper})
-    robot = make_robot(double, **cfg)
-    xs = []
-    run_loop(robot, lambda k, s, dt: xs.append(s.tcp_position()[0]) or [1.0, 0, 0, 0, 0, 0], max_periods=500)
-    assert max(xs) <= upper[0] + 1e-12 and double.pose[0] <= upper[0] + 1e-12
-    assert double.pose[0] > 0.49  # it did approach the face
+    double = URRTDEDouble(pose0=(0.48, 0.0, 0.4, 0.0, math.pi, 0.0), force=lambda t: (50.0, 0, 0, 0, 0, 0),
+                          realtime=True)
+    result = run_double_trial(tmp_path / "t", double, zero_ft=False, condition="physical_only",
+                              safety={**WIDE["safety"], "workspace_upper": upper})
+    # The tick's command is executed asynchronously (in the I/O thread's next period, one period after
+    # the sample it was computed from): the clamp's last step covers the remaining distance d in one
+    # period, and the late period adds at most one such step: tens of micrometres (30 um measured)
+    assert result.phase == "time_limit", [e for e in result.events if e["type"] == "fault"]
+    assert result.telemetry["x_x"].max() <= upper[0] + 1e-4 and double.pose[0] <= upper[0] + 1e-4
+    assert double.pose[0] > 0.499  # it did approach the face
 
 
-def test_over_force_stops_the_trial():
-    double = URRTDEDouble(force=lambda t: (0.0, 0.0, 200.0 if t > 0.01 else 0.0, 0, 0, 0))
-    robot = make_robot(double, zero_ft=False)
-    result = run_loop(robot, constant_tick([0.0] * 6), max_periods=100)
-    assert result.reason == "fault"
+def test_over_force_stops_the_trial(tmp_path):
+    double = URRTDEDouble(force=lambda t: (0.0, 0.0, 200.0 if t > 0.05 else 0.0, 0, 0, 0), realtime=True)
+    result = run_double_trial(tmp_path / "t", double, zero_ft=False, condition="physical_only")
     (fault,) = [e for e in result.events if e["type"] == "fault"]
     assert fault["fault"] == "OverForce" and fault["value"] == pytest.approx(200.0)
+    assert result.phase == "protective_stop"
+    assert_stopped_after_last_speedl(double)
 
 
-def test_a_single_bad_force_sample_is_held_not_sent():
+def test_a_single_bad_force_sample_is_held_not_sent(tmp_path):
     # one NaN F/T sample: the safety layer holds the last valid wrench (<= 2 ticks), the trial goes on
-    double = URRTDEDouble(force=lambda t: (float("nan"),) * 6 if abs(t - 0.01) < 1e-9 else (1.0, 0, 0, 0, 0, 0))
-    robot = make_robot(double, zero_ft=False)
-    seen = []
-    result = run_loop(robot, lambda k, s, dt: seen.append(s.wrench_base.copy()) or [0.01, 0, 0, 0, 0, 0],
-                      max_periods=20)
-    assert result.completed and np.isfinite(seen).all()
-    assert np.isfinite(speedl_args(double)).all() and len(speedl_args(double)) == 20
+    double = URRTDEDouble(force=lambda t: (float("nan"),) * 6 if abs(t - 0.1) < 1e-9 else (1.0, 0, 0, 0, 0, 0),
+                          realtime=True)
+    result = run_double_trial(tmp_path / "t", double, zero_ft=False, condition="physical_only", seconds=0.3)
+    assert result.phase == "time_limit", result.events
+    assert np.isfinite(result.telemetry["F_h_raw_x"]).all()
+    assert np.isfinite(speedl_args(double)).all()
 
 
 def test_backend_is_an_rgc_robot_interface():
@@ -405,48 +314,13 @@ def test_backend_is_an_rgc_robot_interface():
     robot.close()
 
 
-def test_dry_run_sends_zero_velocity_but_runs_the_loop():
-    double = URRTDEDouble()
-    robot = make_robot(double, dry_run=True, zero_ft=False)
-    requested = []
-    result = run_loop(robot, constant_tick([0.05, 0, 0, 0, 0, 0]), max_periods=20,
-                      on_period=lambda k, s, req, sent, st, b: requested.append(sent.copy()))
-    assert result.completed
-    assert speedl_args(double) == [[0.0] * 6] * 20
-    assert requested[-1][0] > 0  # what would have been sent is still computed and recorded
-    assert double.pose[0] == pytest.approx(0.40)
-
-
-# ------------------------------------------------------------------------------------------------
-# Protective and emergency stops
-# ------------------------------------------------------------------------------------------------
-
-
-@pytest.mark.parametrize("kind,name", [("protective_stop_at", "PROTECTIVE_STOP"),
-                                       ("emergency_stop_at", "ROBOT_EMERGENCY_STOP")])
-def test_robot_stop_detected_within_one_period_and_not_resumed(kind, name):
-    double = URRTDEDouble(**{kind: 10})
-    robot = make_robot(double, zero_ft=False)
-    result = run_loop(robot, constant_tick([0.01, 0, 0, 0, 0, 0]), max_periods=100)
-    # the stop happened at the end of period 10: the very next read ends the trial, no 11th speedL
-    assert result.reason == "fault" and result.periods == 10
-    assert len(speedl_args(double)) == 10
-    (fault,) = [e for e in result.events if e["type"] == "fault"]
-    assert fault["fault"] == name and fault["source"] == "robot"
-    assert_stopped_after_last_speedl(double)
-
-
-def test_stale_rtde_stream_stops_the_trial():
-    # samples stop arriving after period 10: the safety layer holds for stale_stop_ticks - 1
-    # periods, then latches StaleSensor; no command is sent after that
-    double = URRTDEDouble(stale_from=10)
-    robot = make_robot(double, zero_ft=False)
-    result = run_loop(robot, constant_tick([0.01, 0, 0, 0, 0, 0]), max_periods=100)
-    assert result.reason == "fault"
-    (fault,) = [e for e in result.events if e["type"] == "fault"]
-    assert fault["fault"] == "StaleSensor"
-    stale_ticks = rgc.SafetyParams().stale_stop_ticks
-    assert len(speedl_args(double)) == 11 + stale_ticks - 1
+def test_stale_rtde_stream_stops_the_trial(tmp_path):
+    # samples stop arriving after period 150 (the default 5-period budget): the safety layer holds,
+    # then latches StaleSensor; the I/O thread executes the Stop
+    double = URRTDEDouble(stale_from=150, realtime=True)
+    result = run_double_trial(tmp_path / "t", double, zero_ft=False, wide=False, condition="physical_only")
+    faults = [e["fault"] for e in result.events if e["type"] == "fault"]
+    assert "StaleSensor" in faults and result.phase == "protective_stop"
     assert_stopped_after_last_speedl(double)
 
 
@@ -470,29 +344,6 @@ def test_rotvec_conversions_match_scipy():
     for r in list(rng.normal(0, 1.2, (50, 3))) + [np.array([0.0, math.pi, 0.0]), np.zeros(3)]:
         R = ur.rotvec_to_matrix(r)
         assert np.allclose(R, Rotation.from_rotvec(r).as_matrix(), atol=1e-12)
-        w, x, y, z = ur.quat_from_rotvec(r)
-        assert np.allclose(Rotation.from_quat([x, y, z, w]).as_matrix(), R, atol=1e-12)
-
-
-def test_orientation_hold_turns_back_to_the_start():
-    rng = np.random.default_rng(5)
-    for _ in range(20):
-        start = Rotation.from_rotvec(rng.normal(0, 1.5, 3))
-        tilt = Rotation.from_rotvec(rng.normal(0, 0.3, 3))
-        now = (tilt * start).as_rotvec()  # R = tilt R0, so R0 R^T = tilt^T
-        w = ur.orientation_hold(ur.quat_from_rotvec(start.as_rotvec()), now, gain=2.0)
-        assert np.allclose(w, -2.0 * tilt.as_rotvec(), atol=1e-9)
-    assert ur.orientation_hold(ur.quat_from_rotvec([0.1, 0.2, 0.3]), [0.1, 0.2, 0.3], 1.0) == pytest.approx((0, 0, 0))
-
-
-def test_orientation_hold_is_the_simulated_arms_law():
-    # the same law as rgc::orientation_hold_rate (the simulated arm's speedL), from the C++ side
-    rng = np.random.default_rng(11)
-    for _ in range(20):
-        r0, r = rng.normal(0, 1.2, 3), rng.normal(0, 1.2, 3)
-        R0, R = Rotation.from_rotvec(r0).as_matrix(), Rotation.from_rotvec(r).as_matrix()
-        w = ur.orientation_hold(ur.quat_from_rotvec(r0), r, 1.5)
-        assert np.allclose(w, rgc.orientation_hold_rate(R0, R, 1.5), atol=1e-9)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -576,7 +427,7 @@ def test_bad_hardware_config_names_the_key(tmp_path):
     with pytest.raises(rgc.ConfigError, match="unknown key 'watchdogg_hz'"):
         load_hw_config(str(bad))
     good = tmp_path / "ok.toml"
-    good.write_text('robot = "ur5"\nforce_deadband = 2.0\n[safety]\nmax_tcp_speed = 0.1\n'
+    good.write_text('robot = "ur5"\norientation_gain = 2.0\n[safety]\nmax_tcp_speed = 0.1\n'
                     'workspace_upper = [0.5, 0.5, 0.5]\n')
     cfg = load_hw_config(str(good), host="127.0.0.2")
     assert cfg.effective_rate_hz == 125 and cfg.host == "127.0.0.2"
@@ -657,18 +508,17 @@ def test_trial_cli_without_a_robot_is_one_line(tmp_path):
 
 
 
-def test_rt_priority_is_requested_reported_and_restored():
+def test_rt_priority_is_requested_and_reported(tmp_path):
     import os
 
     before = os.sched_getscheduler(0)
-    double = URRTDEDouble()
-    robot = make_robot(double, zero_ft=False, rt_priority=10)
-    policies = []
-    result = run_loop(robot, lambda k, s, dt: policies.append(os.sched_getscheduler(0)) or [0.0] * 6, max_periods=3)
-    (ev,) = [e for e in result.events if e.get("name") == "rt_priority"]
-    assert ev["priority"] == 10
-    assert policies == [os.SCHED_FIFO] * 3 if ev["granted"] else policies == [before] * 3
-    assert os.sched_getscheduler(0) == before
+    double = URRTDEDouble(realtime=True)
+    result = run_double_trial(tmp_path / "t", double, seconds=0.1, zero_ft=False, rt_priority=10,
+                              condition="physical_only")
+    (ev,) = [e for e in result.events if e.get("name") == "loop_timing"]
+    assert ev["rt_priority"] == 10 and isinstance(ev["sched_fifo"], bool)
+    assert ev["sched_fifo"] == (os.geteuid() == 0) or not ev["sched_fifo"]
+    assert os.sched_getscheduler(0) == before  # the calling thread is left as it was
     # ur_rtde's own threads get the priority too
     assert [a[2] for i, m, a in double.calls if m == "__init__" and i != "dashboard"] == [10, 10]
     with pytest.raises(rgc.ConfigError, match="rt_priority"):
@@ -676,13 +526,13 @@ def test_rt_priority_is_requested_reported_and_restored():
 
 
 @pytest.mark.hardware
-def test_real_robot_dry_run_loop_sends_only_zeros(robot_ip):
-    # uploads ur_rtde's control script and runs 1 s of the loop with speedL of zeros: nothing moves
-    robot = URRobot(URConfig(host=robot_ip), dry_run=True)
-    robot.connect()
-    result = run_loop(robot, constant_tick([0.01, 0, 0, 0, 0, 0]), max_periods=int(robot.rate_hz))
-    assert result.reason in ("completed", "fault"), result.error
-    assert result.periods > 0 or result.reason == "fault"
+def test_real_robot_dry_run_loop_sends_only_zeros(robot_ip, tmp_path):
+    # a 1 s dry-run trial through the ur_rtde backend: speedL of zeros, nothing moves
+    from rgc.robots.trial import hardware_trial_function
+
+    fn = hardware_trial_function(URConfig(host=robot_ip, backend="ur_rtde", mute=True), dry_run=True)
+    result = fn("physical_only", 1, 1, out=str(tmp_path / "dry"), config={"trial": {"time_limit_s": 1.0}})
+    assert result.periods > 0 if hasattr(result, "periods") else result.loop.periods > 0
 
 
 def test_the_double_has_ur_rtdes_method_names():

@@ -208,6 +208,29 @@ def test_command_guard_refuses_nan_and_overspeed():
         assert cmd.kind == rgc.CommandKind.Stop and cmd.finite()
 
 
+def test_command_guard_accepts_a_face_cut_with_rate_limited_growth_elsewhere():
+    # the workspace clamp cuts the outward component at a face while the rate limiter lets another
+    # grow (the safety layer's own output at a face): accepted; a turn or reversal beyond the rate
+    # limit is not (the oracle: per-axis braking is free, the rest is bounded by a dt)
+    p = rgc.SafetyParams()
+    dt = 0.002
+    step = p.max_tcp_acceleration * dt
+    for prev, now, ok in (([0.1, 0.02, 0], [0.0, 0.02 + 0.9 * step, 0], True),   # x cut, y grows within the limit
+                          ([0.1, 0.02, 0], [0.0, 0.02 + 1.5 * step, 0], False),  # y grows too fast
+                          ([0.1, 0.0, 0], [-0.05, 0.0, 0], False),               # a reversal is no braking
+                          ([0.1, 0.1, 0], [0.05, 0.0, 0], True),                 # both shrink
+                          ([0.1, 0.0, 0], [0.0, 0.1, 0], False)):                # a turn
+        guard = rgc.CommandGuard()
+        v0, _ = guard.check(rgc.RobotCommand.speed_l(np.array([0, 0, 0, 0, 0, 0.0]), 2.5), dt)
+        # ramp to prev within the rate limit, then the step under test
+        n = int(np.ceil(np.linalg.norm(prev) / step)) + 1
+        for k in range(1, n + 1):
+            verdict, _ = guard.check(rgc.RobotCommand.speed_l(np.array(prev + [0, 0, 0]) * min(1.0, k / n), 2.5), dt)
+            assert verdict == rgc.GuardFault.None_
+        verdict, _ = guard.check(rgc.RobotCommand.speed_l(np.array(now + [0, 0, 0]), 2.5), dt)
+        assert (verdict == rgc.GuardFault.None_) == ok, (prev, now, verdict)
+
+
 class _LogRobot(rgc.RobotInterface):
     """A Python backend that records what reaches it (the ur_rtde backend is one of these)."""
 

@@ -58,6 +58,9 @@ struct UrRtdeConfig {
   double max_tcp_angular_speed = 1.5;    ///< [rad/s] |angular part| of a SpeedL twist
   double max_joint_speed = 1.5;          ///< [rad/s] each joint of SpeedJ
   double max_acceleration = 10.0;        ///< [m/s^2 or rad/s^2] the command's acceleration
+  /// Dry run: SpeedL / SpeedJ are sent with zero velocity (the loop runs on the arm's state and
+  /// records what it would have sent; the arm does not move).
+  bool dry_run = false;
 
   /// \throws ConfigError naming the field.
   void validate() const;
@@ -126,6 +129,11 @@ class UrRtdeRobot final : public RobotInterface {
   void write_command(const RobotCommand& command) override;
   /// Send Stop at stop_acceleration (the program stays, the arm comes to rest). Never throws.
   void stop() noexcept override;
+  /// Ask the program to zero the F/T sensor (`zero_ftsensor()`, once; the arm is held stopped) with
+  /// the next counter value: send it for a few periods, then Stop again. The caller checks first
+  /// that the arm is still and unloaded (rgc.robots.ur.zero_ft_sensor). \throws RealtimeError as
+  /// write_command.
+  void zero_ft_sensor();
 
   // What the controller reported (latest package / handshake)
   const UrControllerVersion& controller_version() const noexcept { return version_; }

@@ -46,7 +46,7 @@ struct HandTrackerParams {
 /// Parameters of a simulated trial besides the controller's and the learner's.
 struct SessionParams {
   double control_rate_hz = 500.0;  ///< [Hz] control rate (UR e-Series: 500; CB3: 125)
-  double time_limit_s = 120.0;     ///< [s] the trial ends here if the exercise is not completed
+  double time_limit_s = kDefaultTimeLimit_s;  ///< [s] the trial ends here if the exercise is not completed (rgc/session.hpp)
   int telemetry_decimation = 1;    ///< record every k-th tick (>= 1)
   SafetyParams safety;
   /// Enforce the safety ceilings (default) or accept values beyond them (--override-safety-limits).
@@ -77,7 +77,7 @@ struct SensorFault {
   Vec3 force_N = Vec3::Zero(); ///< [N] base frame
 };
 
-/// How far the trial is.
+/// How far the trial is: the one tick's GuidancePhase (same values; GuidanceSession decides).
 enum class SessionPhase : std::uint8_t {
   Running = 0,
   Completed = 1,       ///< all repetitions done (the controller's pass tracker)

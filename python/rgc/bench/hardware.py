@@ -1,17 +1,18 @@
-"""Hardware path: the Python ur_rtde loop body and period jitter, against the ur_rtde test double.
+"""Hardware path: a trial on the ur_rtde backend against the ur_rtde test double, in real time.
 
-Runs ``rgc.robots.ur.run_loop`` in real time at the robot's rate against
-``rgc.robots.ur_rtde_double`` (which sleeps to each period's deadline like ur_rtde's waitPeriod)
-and reports, per period, the loop body (read state, safety layer in, force filter, tick,
-orientation hold, safety layer out, speedL, kickWatchdog: what must fit in a period) and the spacing of successive
-``initPeriod`` calls (the period jitter a robot would see). ``--tick controller`` runs the C++
-``rgc.GuidanceController`` step inside (GIL released by the binding); ``--tick zero`` measures the
-path alone. No robot is involved: the real ur_rtde getters and speedL add their own cost (a mutex
-and a copy each), so read these as a lower bound of the body time on a real arm.
+Runs ``rgc.robots.trial`` (the C++ tick on ``rgc.SessionLoop``'s thread, ur_rtde's I/O in the
+Python thread ``rgc.robots.ur.UrRtdeIO`` behind ``rgc.QueueRobot``) at the robot's rate against
+``rgc.robots.ur_rtde_double`` (which sleeps to each period's deadline like ur_rtde's waitPeriod) and
+reports the C++ loop's wake-up latency and compute time, the I/O thread's period spacing (what the
+robot would see), the ticks that found no fresh sample (Holding) and whether the safety layer's
+stale watchdog stopped the trial. No robot is involved: the real ur_rtde getters add their own
+cost (a mutex and a copy each). The C++ RTDE backend (``backend = "rtde"``) has no Python in its
+period; its timing against the fake controller is in docs/hardware.md.
 """
 from __future__ import annotations
 
 import math
+import tempfile
 import time
 
 import numpy as np
@@ -26,17 +27,11 @@ QUICK = {"seconds": 1.0}
 
 def add_arguments(parser) -> None:
     parser.add_argument("--robot", choices=("ur5e", "ur5"), default="ur5e", help="rate: ur5e 500 Hz, ur5 125 Hz")
-    parser.add_argument("--seconds", type=float, default=4.0, help="length of the loop in robot time (default 4)")
-    parser.add_argument("--tick", choices=("controller", "zero"),
-                        default="controller" if hasattr(rgc, "GuidanceController") else "zero",
-                        help="controller: rgc.GuidanceController inside (the default when installed); "
-                             "zero: the path alone")
-    parser.add_argument("--telemetry", action="store_true",
-                        help="also record the trial telemetry (TelemetryRecorder + TrialWriter, controller tick)")
+    parser.add_argument("--seconds", type=float, default=4.0, help="trial length in session time (default 4)")
     parser.add_argument("--telemetry-after", action="store_true",
-                        help="with --telemetry: keep it in memory and write it after the loop (telemetry_live = false)")
+                        help="keep the telemetry in memory and write it after the trial (telemetry_live = false)")
     parser.add_argument("--rt-priority", type=int, default=0,
-                        help="SCHED_FIFO priority of the loop thread (0 = ordinary scheduling; default)")
+                        help="SCHED_FIFO priority of the loop and I/O threads (0 = ordinary scheduling; default)")
 
 
 def _percentiles_us(x: np.ndarray) -> dict:
@@ -47,71 +42,61 @@ def _percentiles_us(x: np.ndarray) -> dict:
 
 
 def run(args) -> dict:
-    from rgc.robots.ur import URConfig, URRobot, run_loop
+    from rgc.robots.trial import hardware_trial_function
+    from rgc.robots.ur import URConfig
     from rgc.robots.ur_rtde_double import URRTDEDouble
 
+    if not args.seconds > 0:
+        raise rgc.InvalidArgument(f"--seconds must be > 0, got {args.seconds}")
     rate = 500.0 if args.robot == "ur5e" else 125.0
-    n = int(round(args.seconds * rate))
-    stamps = np.zeros(n + 1)
-    perf = time.perf_counter
 
     def person(t):  # a gentle push along x and y, like an arm being guided
         return (3.0 * math.sin(2.0 * t), 2.0 * math.cos(1.3 * t), 0.5, 0.0, 0.0, 0.0)
 
     version = "URSoftware 5.11.1" if args.robot == "ur5e" else "URSoftware 3.15.7"
     double = URRTDEDouble(rate_hz=rate, realtime=True, force=person, polyscope_version=version)
-    robot = URRobot(URConfig(robot=args.robot, host="bench", zero_ft=False, rt_priority=args.rt_priority),
-                    control_factory=double.control_factory,
-                    receive_factory=double.receive_factory, dashboard_factory=double.dashboard_factory)
-    robot.connect()
-    tick_name = args.tick
-    if tick_name == "controller":
-        from rgc.robots.trial import ControllerTick, default_trajectory
+    stamps: list[float] = []
 
-        trajectory = default_trajectory(start=double.pose[:3])
-        tick = ControllerTick(rgc.GuidanceController(rgc.ControllerParams(), trajectory))
-    else:
-        zero = np.zeros(6)
-        tick = lambda k, s, dt: zero  # noqa: E731
+    def control_factory(host, frequency, **kw):  # the I/O thread's period starts, on the wall clock
+        c = double.control_factory(host, frequency, **kw)
+        init = c.initPeriod
 
-    def timed(k, state, dt):
-        stamps[k] = perf()
-        return tick(k, state, dt)
+        def timed():
+            stamps.append(time.perf_counter())
+            return init()
 
-    on_period = None
-    writer = None
-    if args.telemetry and tick_name == "controller":
-        import tempfile
+        c.initPeriod = timed
+        return c
 
-        from rgc.robots.trial import TelemetryRecorder
-        from rgc.sim.telemetry import TrialWriter
-
-        writer = TrialWriter(tempfile.mkdtemp(prefix="rgc-bench-hw-"))
-        on_period = TelemetryRecorder(writer, tick, live=not args.telemetry_after)
-    try:
-        result = run_loop(robot, timed, max_periods=n, on_period=on_period)
-    finally:
-        if writer is not None:
-            on_period.finish()
-            writer.close()
-    if result.error is not None:
-        raise result.error
+    cfg = URConfig(robot=args.robot, host="bench", zero_ft=False, rt_priority=args.rt_priority, mute=True,
+                   telemetry_live=not args.telemetry_after)
+    fn = hardware_trial_function(cfg, control_factory=control_factory, receive_factory=double.receive_factory,
+                                 dashboard_factory=double.dashboard_factory)
+    out = tempfile.mkdtemp(prefix="rgc-bench-hw-")
+    result = fn("physical_only", 1, 1, out=out + "/trial",
+                config={"trial": {"time_limit_s": float(args.seconds), "telemetry": "full"}})
+    tel = result.telemetry
+    timing = next(e for e in result.events if e.get("name") == "loop_timing")
+    spacing = np.diff(np.asarray(stamps))
     period = 1.0 / rate
-    spacing = np.diff(stamps[: result.periods])
-    granted = [e.get("granted") for e in result.events if e.get("name") == "rt_priority"]
+    faults = [e["fault"] for e in result.events if e["type"] == "fault"]
     return {
         "rt_priority": args.rt_priority,
-        "rt_granted": bool(granted and granted[0]),
+        "sched_fifo": bool(timing["sched_fifo"]),
         "robot": args.robot,
         "rate_hz": rate,
-        "tick": tick_name,
-        "periods": result.periods,
-        "overruns": result.overruns,
-        "telemetry": ("after" if args.telemetry_after else "live") if on_period is not None else None,
-        "body_us": _percentiles_us(result.body_s),
-        "work_us": _percentiles_us(result.work_s),
-        "period_us": _percentiles_us(spacing),
-        "period_error_us": _percentiles_us(np.abs(spacing - period)),
+        "ticks": result.loop.periods,
+        "session_s": result.duration,
+        "phase": result.phase,
+        "faults": faults,
+        "overruns": result.loop.overruns,
+        "telemetry": "after" if args.telemetry_after else "live",
+        "loop_wake_us": {"p50": timing["wake_latency_p50_us"], "p99": timing["wake_latency_p99_us"],
+                         "max": timing["wake_latency_max_us"]},
+        "loop_compute_us": {"p50": timing["compute_p50_us"], "p99": timing["compute_p99_us"]},
+        "io_period_us": _percentiles_us(spacing),
+        "io_period_error_us": _percentiles_us(np.abs(spacing - period)),
+        "holding_ticks": int((tel["safety_status"] == int(rgc.SafetyStatus.Holding)).sum()),
         "budget_us": period * 1e6,
     }
 
@@ -120,15 +105,18 @@ def format(result: dict) -> str:
     def row(name, d):
         return (name, f"p50 {d['p50']:8.1f} us   p99 {d['p99']:8.1f} us   max {d['max']:8.1f} us")
 
+    c = result["loop_compute_us"]
     rows = [
-        row("read -> speedL", result["body_us"]),
-        row("whole period work", result["work_us"]),
-        row("period", result["period_us"]),
-        row("|period - nominal|", result["period_error_us"]),
-        ("overruns", f"{result['overruns']} of {result['periods']} periods over {result['budget_us']:.0f} us"),
+        row("C++ loop wake-up latency", result["loop_wake_us"]),
+        ("C++ tick compute", f"p50 {c['p50']:8.1f} us   p99 {c['p99']:8.1f} us"),
+        row("I/O thread period", result["io_period_us"]),
+        row("|I/O period - nominal|", result["io_period_error_us"]),
+        ("ticks without a fresh sample", f"{result['holding_ticks']} of {result['ticks']} (Holding)"),
+        ("overruns", f"{result['overruns']} ticks over {result['budget_us']:.0f} us"),
+        ("trial", f"{result['phase']} after {result['session_s']:.2f} s"
+                  + (f" ({', '.join(result['faults'])})" if result["faults"] else "")),
     ]
-    sched = (f"SCHED_FIFO {result['rt_priority']}" + ("" if result["rt_granted"] else " refused: ordinary"))\
+    sched = (f"SCHED_FIFO {result['rt_priority']}" + ("" if result["sched_fifo"] else " refused: ordinary")) \
         if result["rt_priority"] else "ordinary scheduling"
-    return format_table(f"hardware path ({result['robot']} {result['rate_hz']:g} Hz, tick = {result['tick']}, "
-                        f"{sched}{', telemetry ' + result['telemetry'] if result['telemetry'] else ''}, ur_rtde test double in real time)",
-                        rows)
+    return format_table(f"hardware path, ur_rtde backend ({result['robot']} {result['rate_hz']:g} Hz, {sched}, "
+                        f"telemetry {result['telemetry']}, ur_rtde test double in real time)", rows)

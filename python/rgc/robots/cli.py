@@ -114,7 +114,10 @@ def trial_function(args):
         return None
     if ip is None:
         raise UsageError("--robot needs --robot-ip IP")
-    from .trial import hardware_trial_function
+    from .trial import HAND_TRIAL_HINT, hardware_trial_function
+
+    if getattr(args, "condition", None) == "verbal_only":
+        raise UsageError(HAND_TRIAL_HINT)
 
     cfg = load_hw_config(getattr(args, "hw_config", None), robot=robot, host=ip, override_safety_limits=override)
     return hardware_trial_function(cfg, dry_run=bool(getattr(args, "dry_run", False)), override_safety_limits=override)
@@ -123,12 +126,12 @@ def trial_function(args):
 def cmd_hw_trial(args) -> int:
     from rgc._toml import tomllib
 
-    import numpy as np
-
     from rgc.sim.telemetry import write_trial_info
 
-    from .trial import hardware_trial_function
+    from .trial import HAND_TRIAL_HINT, hardware_trial_function
 
+    if args.condition == "verbal_only":
+        raise UsageError(HAND_TRIAL_HINT)
     cfg = load_hw_config(args.hw_config, robot=args.robot, host=args.robot_ip,
                          override_safety_limits=args.override_safety_limits)
     controller: dict = {}
@@ -143,23 +146,24 @@ def cmd_hw_trial(args) -> int:
     from rgc import outdir
 
     outdir.check_output_folder(args.out, "trial")  # only an rgc trial folder is replaced (rgc.outdir)
-    config = {"controller": controller, "trial": {"time_limit_s": args.time_limit,
-                                                  "telemetry_decimation": args.decimation}}
+    trial = {"telemetry_decimation": args.decimation, "telemetry": "decimated"}
+    if args.time_limit is not None:  # else the one default of simulated and real trials
+        trial["time_limit_s"] = args.time_limit
+    config = {"controller": controller, "trial": trial}
     run = hardware_trial_function(cfg, dry_run=args.dry_run, override_safety_limits=args.override_safety_limits)
     with outdir.output_folder(args.out, "trial"), outdir.staged_trial(args.out, keep_failed=True) as stage:
         result = run(args.condition, None, None, seed=0, out=stage, config=config)
-        info = {"condition": args.condition, "robot": cfg.robot, "host": cfg.host, "dry_run": args.dry_run,
-                "completed": bool(result.completed), "duration": float(result.duration), "status": "finished",
-                "stop_reason": result.loop.reason, "periods": result.loop.periods, "overruns": result.loop.overruns,
-                **(result.safety or {})}
+        info = {"condition": args.condition, "robot": cfg.robot, "host": cfg.host, "backend": cfg.backend,
+                "dry_run": args.dry_run, "completed": bool(result.completed), "duration": float(result.duration),
+                "status": "finished", "phase": result.phase, "stop_reason": result.loop.reason,
+                "periods": result.loop.periods, "overruns": result.loop.overruns, **(result.safety or {})}
         write_trial_info(stage, info)
-    body = result.loop.body_s
+    st = result.loop.statistics
     faults = [e for e in result.events if e.get("type") == "fault"]
-    print(f"{args.condition} on {cfg.robot} at {cfg.host}{' (dry run)' if args.dry_run else ''}: "
-          f"{'completed' if result.completed else 'not completed'} in {result.duration:.2f} s, "
-          f"{result.loop.periods} periods, {result.loop.overruns} over budget"
-          + (f", loop body p50 {np.percentile(body, 50) * 1e6:.0f} us p99 {np.percentile(body, 99) * 1e6:.0f} us"
-             if len(body) else "") + f" -> {args.out}")
+    print(f"{args.condition} on {cfg.robot} at {cfg.host} ({cfg.backend}){' (dry run)' if args.dry_run else ''}: "
+          f"{'completed' if result.completed else 'not completed (' + result.phase + ')'} in {result.duration:.2f} s, "
+          f"{result.loop.periods} periods, {result.loop.overruns} over budget, tick p50 {st['compute_p50_us']:.0f} us "
+          f"p99 {st['compute_p99_us']:.0f} us, wake-up p99 {st['wake_latency_p99_us']:.0f} us -> {args.out}")
     for e in faults:
         print(f"  fault: {e.get('message')}")
     return 0 if not faults else 1
@@ -167,19 +171,23 @@ def cmd_hw_trial(args) -> int:
 
 def register_hw_trial(subparsers) -> None:
     """``rgc-study hw-trial``: a real trial without the study's ``trial`` subcommand."""
+    from rgc.sim.trial import TRIAL_DEFAULTS
+
     from .trial import MODES
 
     p = subparsers.add_parser(
         "hw-trial", help="run one guidance trial on a real UR arm (docs/hardware.md)",
-        description="Run one trial on a real UR arm through ur_rtde: same trial folder (telemetry.arrows, "
-                    "events.jsonl, trial.json) as a simulated trial.")
-    p.add_argument("--condition", required=True, choices=sorted(MODES))
+        description="Run one trial on a real UR arm (the C++ guidance tick on the real-time thread, backend rtde or "
+                    "ur_rtde): same trial folder (telemetry, events.jsonl, trial.json) as a simulated trial.")
+    p.add_argument("--condition", required=True, choices=sorted([*MODES, "verbal_only"]),
+                   help="verbal_only is refused here: it is rgc-study hand-trial (camera)")
     p.add_argument("--robot", choices=sorted(RATES_HZ), default=None, help="ur5e (500 Hz, default) or ur5 (CB3)")
     p.add_argument("--robot-ip", required=True, metavar="IP")
     p.add_argument("--dry-run", action="store_true", help="run the whole loop but send zero velocity")
     p.add_argument("--params", metavar="TOML", help="controller parameter file")
     p.add_argument("--hw-config", metavar="TOML", help="hardware config file")
-    p.add_argument("--time-limit", type=positive("--time-limit"), default=120.0, help="seconds (default 120)")
+    p.add_argument("--time-limit", type=positive("--time-limit"), default=None,
+                   help=f"seconds (default {TRIAL_DEFAULTS['time_limit_s']:g}, as a simulated trial)")
     p.add_argument("--decimation", type=int, default=1, help="telemetry every N periods (default 1)")
     p.add_argument("--out", required=True, help="folder for the trial's files")
     p.add_argument("--override-safety-limits", action="store_true",

@@ -129,7 +129,7 @@ PROGRAM_NAME = "rgc_control"
 PROGRAM_CONSTANTS = ("RGC_COUNTER_REG", "RGC_KIND_REG", "RGC_FLOAT_REG", "RGC_ACK_REG", "RGC_WATCHDOG_S",
                      "RGC_STOP_ACC")
 #: Command kinds in the kind register (the values of rgc::CommandKind; < 0 ends the program).
-KIND_STOP, KIND_SPEEDL, KIND_SPEEDJ = 0, 1, 2
+KIND_STOP, KIND_SPEEDL, KIND_SPEEDJ, KIND_ZERO_FT = 0, 1, 2, 3
 
 
 def is_loopback(host: str) -> bool:
@@ -292,6 +292,7 @@ class _Program:
         self.last_kick_wall = time.monotonic()
         self.late_s = 0.0  # [s] steps run late since the last kick (the fake's delay, not the host's)
         self.stop_issued = False  # a Stop kind has been executed (stopl once, then sync)
+        self.zeroed = False  # zero_ftsensor() done in the current run of kind 3
 
 
 def _balanced(data: bytes) -> bool:
@@ -361,7 +362,11 @@ class FakeURController:
         model = rgc.RobotModel.ur5e() if robot == "ur5e" else rgc.RobotModel.ur5()
         params = rgc.SimulatedUR5Params()
         params.seed = int(seed)
+        # A UR controller does not hold the tool's orientation by itself (the host's tick does,
+        # rgc.GuidanceSession): the simulated arm's own hold is off, as in rgc's simulator.
+        params.orientation_hold_gain = 0.0
         self.arm = rgc.SimulatedUR5(model, params, tcp_position=list(tcp_position))
+        self.ft_offset = np.zeros(6)  # [N, N m] subtracted from the reading since the last zero_ftsensor()
         self._rgc = rgc
         w = [float(v) for v in wrench] + [0.0] * (6 - len(wrench))
         self.wrench = np.array(w[:6])
@@ -614,12 +619,25 @@ class FakeURController:
         if kind == KIND_SPEEDL:
             self.arm.write_command(rgc.RobotCommand.speed_l(np.array(d[r:r + 6]), a))
             p.stop_issued = False
+            p.zeroed = False
             self._stopping_since = None
         elif kind == KIND_SPEEDJ:
             self.arm.write_command(rgc.RobotCommand.speed_j(np.array(d[r:r + 6]), a))
             p.stop_issued = False
+            p.zeroed = False
             self._stopping_since = None
+        elif kind == KIND_ZERO_FT:  # stopl once, zero_ftsensor() once, then sync
+            if not p.stop_issued:
+                self.arm.write_command(rgc.RobotCommand.stop(a if a > 0 else p.stop_acc))
+                p.stop_issued = True
+                self._stopping_since = self.t
+            if not p.zeroed:
+                # the reading now (bias + noise + whatever loads the arm) becomes zero, as on UR's sensor
+                self.ft_offset = np.asarray(self.arm.read_state().wrench_base, dtype=float).copy()
+                p.zeroed = True
+                self.event("ft_zeroed", offset=[round(float(v), 6) for v in self.ft_offset])
         else:  # stopl(a), once; then the loop only syncs
+            p.zeroed = False
             if not p.stop_issued:
                 self.arm.write_command(rgc.RobotCommand.stop(a if a > 0 else p.stop_acc))
                 p.stop_issued = True
@@ -645,13 +663,14 @@ class FakeURController:
         if self.safety_mode != SAFETY_NORMAL:
             bits |= 1 << 10  # stopped due to safety
         q = np.asarray(s.q)
+        force = np.asarray(s.wrench_base) - self.ft_offset
         return {
             "timestamp": self.t,
             "actual_q": q, "target_q": q, "actual_qd": np.asarray(s.qd), "target_qd": np.asarray(s.qd),
             "actual_TCP_pose": pose, "target_TCP_pose": pose, "target_TCP_pose_nonscaled": pose,
             "actual_TCP_speed": np.asarray(s.tcp_twist), "target_TCP_speed": np.asarray(s.tcp_twist),
-            "actual_TCP_force": np.asarray(s.wrench_base), "ft_raw_wrench": np.asarray(s.wrench_base),
-            "tcp_force_scalar": float(np.linalg.norm(np.asarray(s.wrench_base)[:3])),
+            "actual_TCP_force": force, "ft_raw_wrench": np.asarray(s.wrench_base),
+            "tcp_force_scalar": float(np.linalg.norm(force[:3])),
             "robot_mode": ROBOT_MODE_RUNNING, "joint_mode": (253,) * 6,  # 253 = JOINT_RUNNING_MODE
             "safety_mode": self.safety_mode, "safety_status": self.safety_mode,
             "runtime_state": RUNTIME_PLAYING if playing else RUNTIME_STOPPED,

@@ -13,7 +13,7 @@ import rgc
 from .ur import RTDE_PORT, HardwareError, URConfig, probe
 
 
-def rtde_config(config: URConfig) -> "rgc.UrRtdeConfig":
+def rtde_config(config: URConfig, dry_run: bool = False) -> "rgc.UrRtdeConfig":
     """rgc.UrRtdeConfig for a validated URConfig. \\throws rgc.ConfigError naming the field."""
     c = rgc.UrRtdeConfig()
     c.host = config.host
@@ -24,15 +24,16 @@ def rtde_config(config: URConfig) -> "rgc.UrRtdeConfig":
     if config.speedl_acceleration is not None:
         c.default_acceleration = config.speedl_acceleration
     c.max_acceleration = max(c.max_acceleration, c.stop_acceleration, c.default_acceleration)
+    c.dry_run = bool(dry_run)
     c.validate()
     return c
 
 
-def connect_rtde_robot(config: URConfig, *, control: bool) -> "rgc.UrRtdeRobot":
+def connect_rtde_robot(config: URConfig, *, control: bool, dry_run: bool = False) -> "rgc.UrRtdeRobot":
     """A connected rgc.UrRtdeRobot (control=False: read only, nothing is sent that could move the
     arm). \\throws HardwareError: nothing at the address, handshake refused, program not started."""
     probe(config.host, RTDE_PORT, config.connect_timeout_s)
-    robot = rgc.UrRtdeRobot(rtde_config(config))
+    robot = rgc.UrRtdeRobot(rtde_config(config, dry_run))
     try:
         robot.connect(control)
     except rgc.RealtimeError as exc:

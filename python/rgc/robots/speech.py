@@ -32,6 +32,7 @@ class HardwareSpeech:
         self._next_decision = 0.0
         self._speaking_until = -math.inf
         self._queue: queue.Queue = queue.Queue()
+        self._measured: queue.Queue = queue.Queue()
         self.utterances = 0
         self._thread = None
         if self.policy is not None:
@@ -47,17 +48,44 @@ class HardwareSpeech:
         distance from the start [m] feeds the fixed policy's "good job" rule, as in simulation."""
         if self.policy is None or t < self._next_decision:
             return
+        self._decide(t, out.rollout if out.rollout_valid else None, out.rollout_dt if out.rollout_valid else None,
+                     out.P_hat, out.V_hat, hand_from_start_m)
+
+    def decide(self, snapshot: Mapping[str, Any]):
+        """The robot trial on the C++ loop: one decision on a speech snapshot of ``rgc.SessionLoop``
+        (session time t, verbal rollout, P_hat, V_hat, hand_from_start_m), taken every sim.chunk_s as
+        between the simulator's chunks. Returns the utterance for the loop's speaking window
+        ``(text, onset, estimated duration, words, category)`` or None; the duration measured by the
+        speech thread comes later through ``measured()``."""
+        t = float(snapshot["t"])
+        if self.policy is None or t + 1e-6 < self._next_decision:
+            return None
+        valid = bool(snapshot["rollout_valid"])
+        return self._decide(t, snapshot["rollout"] if valid else None, snapshot["rollout_dt"] if valid else None,
+                            float(snapshot["P_hat"]), float(snapshot["V_hat"]), float(snapshot["hand_from_start_m"]))
+
+    def _decide(self, t, profile, dt, P_hat, V_hat, hand_from_start_m):
         self._next_decision = t + self.chunk_s
-        profile = out.rollout if out.rollout_valid else None
-        u = self.policy.decide(t, profile, out.rollout_dt if out.rollout_valid else None, out.P_hat, out.V_hat,
-                               hand_from_start_m=hand_from_start_m)
+        u = self.policy.decide(t, profile, dt, P_hat, V_hat, hand_from_start_m=hand_from_start_m)
         if u is None:
-            return
+            return None
         estimate = estimate_duration(u.text, self.wpm)
         self.policy.notify_spoken(t, estimate)
         self._speaking_until = t + estimate
         self.utterances += 1
         self._queue.put((t, u))
+        category = u.category or classify(u.text)
+        return (u.text, t, estimate, int(u.words), 0 if category == "instructional" else 1)
+
+    def measured(self) -> list[tuple]:
+        """Utterances whose real duration the speech thread has measured since the last call, as
+        ``(text, onset, duration, words, category)`` (the loop's speaking window is then corrected)."""
+        out = []
+        while True:
+            try:
+                out.append(self._measured.get_nowait())
+            except queue.Empty:
+                return out
 
     def _speak_loop(self) -> None:
         while True:
@@ -67,8 +95,10 @@ class HardwareSpeech:
             t, u = item
             seconds = self.clock.seconds(u.text, play=self.play)
             self._speaking_until = max(self._speaking_until, t + seconds)
+            category = u.category or classify(u.text)
+            self._measured.put((u.text, t, seconds, int(u.words), 0 if category == "instructional" else 1))
             self.writer.event({"type": "utterance", "onset": t, "duration": seconds, "text": u.text,
-                               "words": int(u.words), "category": u.category or classify(u.text),
+                               "words": int(u.words), "category": category,
                                "adverb": u.adverb, "direction": u.direction, "engine": self.clock.engine})
 
     def close(self) -> None:

@@ -1,29 +1,47 @@
-"""A guidance trial on a real UR arm: the C++ controller tick inside the ur_rtde loop.
+"""A guidance trial on a real UR arm: the one C++ tick on the real-time thread.
 
 ``hardware_trial_function(config)`` returns a callable with the signature of
 ``rgc.sim.run_trial`` (condition, P, V, seed=0, out=None, config=None) that ``rgc-study trial
---robot ur5e --robot-ip IP`` runs instead of the simulator. It writes the same trial folder as a
-simulated trial (``telemetry.arrows`` through ``rgc.sim.telemetry.TrialWriter``, ``events.jsonl``
-with phase and fault events); P and V are those of the person and unknown, so they are only
-recorded.
+--robot ur5e --robot-ip IP`` runs instead of the simulator. The trial is ``rgc.SessionLoop``: a
+C++ ``RealtimeLoop`` thread running ``rgc::GuidanceSession`` (safety in -> the controller with its
+F/T filter -> orientation hold -> safety out -> the last check), the class the simulator runs, on
+one of two backends (docs/hardware.md):
+
+- ``backend = "rtde"`` (default): ``rgc.UrRtdeRobot``, rgc's C++ RTDE client, read and written by
+  the loop thread itself;
+- ``backend = "ur_rtde"``: the ur_rtde package; its I/O runs in a Python thread
+  (``rgc.robots.ur.UrRtdeIO``) that exchanges state and commands with the loop through
+  ``rgc.QueueRobot``'s lock-free queues.
+
+Python only orchestrates: it feeds the loop's supervisor (``heartbeat``), drains the telemetry rows
+(the simulator's columns, docs/telemetry.md) into ``rgc.sim.telemetry.TrialWriter``, and every
+``sim.chunk_s`` lets the condition's speech policy decide on the loop's speech snapshot (the verbal
+rollout, P_hat, V_hat, hand_from_start_m), exactly as between the simulator's chunks. The trial
+folder is a simulated trial's (``telemetry.arrows`` / ``.parquet``, ``events.jsonl``); P and V are
+those of the person and unknown, so they are only recorded.
 """
 from __future__ import annotations
 
+import gc
 import sys
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
 
 import rgc
 
-from .ur import HardwareError, LoopResult, URConfig, URRobot, URState, run_loop, safety_params
+from .ur import (SAFETY_MODES, HardwareError, TrialStop, URConfig, URRobot, UrRtdeIO, _SigtermToStop, safety_params,
+                 zero_ft_sensor, zero_ft_sensor_rtde)
 
-#: Conditions a real trial can run, and the controller mode of each. The ablations need the
-#: simulated learner's true compliance (oracle) or a held estimate set by the simulator, so they
-#: are simulation-only.
-MODES = {"adaptive": "adaptive", "baseline": "baseline", "physical_only": "physical_only",
-         "verbal_only": "verbal_only"}
+#: Conditions a real trial can run through this path, and the controller mode of each. The
+#: ablations need the simulated learner's true compliance (oracle) or a held estimate set by the
+#: simulator, so they are simulation-only; verbal_only does not touch the person and measures the
+#: free hand with a camera: ``rgc-study hand-trial`` (rgc.vision.trial).
+MODES = {"adaptive": "adaptive", "baseline": "baseline", "physical_only": "physical_only"}
+HAND_TRIAL_HINT = ("verbal_only on a real robot measures the free hand with a camera: use rgc-study hand-trial "
+                   "(docs/vision.md); the TCP is not the hand in that condition")
 
 
 def default_trajectory(start, reference_csv: str | None = None, seed: int = 0):
@@ -41,127 +59,339 @@ def default_trajectory(start, reference_csv: str | None = None, seed: int = 0):
     return rgc.ReferenceTrajectory.from_cycles(t, x)
 
 
-class ControllerTick:
-    """One GuidanceController step per robot period (the binding releases the GIL inside step).
+@dataclass
+class LoopResult:
+    """What the session loop did on the robot."""
 
-    Measurement: x, xd = the TCP position and velocity, F_h = the filtered force (run_loop), dt =
-    the robot's time stamp difference. Command: the admittance velocity xd_cmd (Eq. 2) as the
-    linear part of the speedL twist; the angular part is added by run_loop's orientation hold.
-    Returns None once the controller reports the exercise completed (ends the loop).
-    """
+    reason: str                  # the trial's phase (completed | time_limit | stalled | protective_stop)
+                                 # or fault | sigterm | interrupted | exception
+    periods: int                 # control ticks run
+    duration_s: float            # [s] session time (sum of the ticks' dt)
+    overruns: int                # ticks that ended after the next deadline
+    statistics: dict = field(default_factory=dict)  # rgc.SessionLoop.statistics
+    events: list[dict] = field(default_factory=list)
+    error: BaseException | None = None
 
-    def __init__(self, controller, speech=None) -> None:
-        self.controller = controller
-        self.speech = speech  # HardwareSpeech or None: decides every 0.1 s, speaks in a thread
-        self.t0: float | None = None  # robot time of the first period: trial time 0, as in telemetry
-        self.out = controller.make_output()
-        zero = np.zeros(3)
-        self.measurement = rgc.Measurement(0.0, zero, zero, zero)
-        self.twist = np.zeros(6)
-
-    def __call__(self, k: int, state: URState, dt: float):
-        m = self.measurement
-        m.dt = dt
-        m.x = state.T_base_tool0[:3, 3]
-        m.xd = state.tcp_twist[:3]
-        m.F_h = state.wrench_base[:3]
-        if self.t0 is None:
-            self.t0 = state.t
-        if self.speech is not None:
-            m.speaking = self.speech.speaking(state.t - self.t0)
-        self.controller.step(m, self.out)
-        if self.speech is not None:
-            self.speech.update(state.t - self.t0, self.out)
-        if self.out.completed:
-            return None
-        self.twist[:3] = self.out.xd_cmd
-        return self.twist
-
-
-_VEC = ("x", "xd", "x_ref", "xd_ref", "e", "ed", "F_h", "U_p", "U_v", "xd_cmd", "xd_sent")
-_SCALAR = ("t", "A_p", "A_v", "P_hat", "V_hat", "c_p", "c_v", "belief_00", "belief_01", "belief_10",
-           "belief_11", "s", "repetition", "outward", "progress", "S", "port_energy", "speaking",
-           "safety_status", "loop_body_s")
-
-
-class TelemetryRecorder:
-    """Fills preallocated column buffers once every `decimation` periods.
-
-    live=True: full chunks go to the writer as the trial runs (its thread writes and flushes the
-    files, so a crash loses at most its flush interval, but that thread takes the GIL from the
-    loop while it builds record batches: docs/hardware.md has the cost). live=False: chunks are
-    kept in memory and handed over by ``finish()`` after the loop (lost if the process is killed).
-    """
-
-    def __init__(self, writer, tick: ControllerTick, decimation: int = 1, chunk: int = 250,
-                 live: bool = True) -> None:
-        self.writer = writer
-        self.live = live
-        self.pending: list[dict] = []
-        self.tick = tick
-        self.decimation = max(1, int(decimation))
-        self.chunk = chunk
-        self.cols = {f"{n}_{a}": np.zeros(chunk) for n in _VEC for a in "xyz"}
-        self.cols.update({n: np.zeros(chunk) for n in _SCALAR})
-        self.n = 0
-        self.t0: float | None = None
-        self.rows = 0
-
-    def __call__(self, k: int, state: URState, requested: np.ndarray, sent: np.ndarray, status: int,
-                 body_s: float = float("nan")) -> None:
-        if k % self.decimation:
-            return
-        if self.t0 is None:
-            self.t0 = state.t
-        o = self.tick.out
-        c = self.cols
-        i = self.n
-        vecs = {"x": state.T_base_tool0[:3, 3], "xd": state.tcp_twist[:3], "x_ref": o.x_ref, "xd_ref": o.xd_ref,
-                "e": o.e, "ed": o.ed, "F_h": state.wrench_base[:3], "U_p": o.U_p, "U_v": o.U_v,
-                "xd_cmd": o.xd_cmd, "xd_sent": sent[:3]}
-        for name, v in vecs.items():
-            c[name + "_x"][i], c[name + "_y"][i], c[name + "_z"][i] = v[0], v[1], v[2]
-        b = o.belief
-        c["t"][i] = state.t - self.t0
-        c["A_p"][i], c["A_v"][i], c["P_hat"][i], c["V_hat"][i] = o.A_p, o.A_v, o.P_hat, o.V_hat
-        c["c_p"][i], c["c_v"][i] = o.c_p, o.c_v
-        c["belief_00"][i], c["belief_01"][i], c["belief_10"][i], c["belief_11"][i] = b[0], b[1], b[2], b[3]
-        c["s"][i], c["repetition"][i], c["outward"][i] = o.s, o.repetition, o.outward
-        c["progress"][i], c["S"][i], c["port_energy"][i] = o.progress, o.S, o.port_energy
-        c["speaking"][i] = float(self.tick.measurement.speaking)
-        c["safety_status"][i] = status  # int(rgc.SafetyStatus)
-        c["loop_body_s"][i] = body_s
-        self.n += 1
-        if self.n == self.chunk:
-            self.flush()
-
-    def flush(self) -> None:
-        if self.n:
-            if self.live:
-                self.writer.append({k: v[: self.n] for k, v in self.cols.items()})
-            else:
-                self.pending.append({k: v[: self.n].copy() for k, v in self.cols.items()})
-            self.rows += self.n
-            self.n = 0
-
-    def finish(self) -> None:
-        """Flush the last rows and hand any kept chunks to the writer."""
-        self.flush()
-        for chunk in self.pending:
-            self.writer.append(chunk)
-        self.pending.clear()
+    @property
+    def completed(self) -> bool:
+        return self.reason == "completed"
 
 
 @dataclass
 class HardwareTrialResult:
     """What rgc.sim.run_trial returns, for a real trial."""
 
-    telemetry: Any          # pandas DataFrame with the telemetry columns
+    telemetry: Any          # pandas DataFrame with the simulator's telemetry columns
     events: list[dict]
     completed: bool
-    duration: float         # [s] robot time
+    duration: float         # [s] session time
     loop: LoopResult
+    phase: str = "running"
     safety: dict | None = None  # override_safety_limits and the values beyond their ceilings (trial.json)
+
+
+# ------------------------------------------------------------------------------------------------
+# Backends: what the loop thread reads and writes
+# ------------------------------------------------------------------------------------------------
+
+
+class _RtdeBackend:
+    """backend = "rtde": rgc.UrRtdeRobot, driven by the loop thread itself.
+
+    Its control program stops the arm 16 ms after the host's last kick, so control is connected
+    only in ``arm()``, right before the loop starts: the start position comes from a read-only
+    connection before that, while the session is being set up."""
+
+    name = "rtde"
+
+    def __init__(self, cfg: URConfig, dry_run: bool) -> None:
+        from .rtde import connect_rtde_robot, rtde_config
+
+        self.cfg = cfg
+        self.rate_hz = cfg.effective_rate_hz
+        reader = connect_rtde_robot(cfg, control=False)
+        try:
+            self._start = np.asarray(reader.read_state().tcp_position, dtype=float)
+            v = reader.controller_version
+        finally:
+            reader.close()
+        self.controller_version = ".".join(str(x) for x in v)
+        self.robot = rgc.UrRtdeRobot(rtde_config(cfg, dry_run))  # connected with control in arm()
+        self.events: list[dict] = []
+
+    def start_position(self) -> np.ndarray:
+        return self._start
+
+    def arm(self, zero: bool, should_stop) -> dict | None:
+        """Connect with control (the program starts), zero the F/T sensor; the loop starts next."""
+        try:
+            self.robot.connect(True)
+        except rgc.RealtimeError as exc:
+            raise HardwareError(str(exc)) from None
+        return zero_ft_sensor_rtde(self.robot, self.cfg, should_stop) if zero else None
+
+    def halt_io(self) -> None:
+        pass
+
+    def safety_mode(self) -> int:
+        return int(self.robot.safety_mode)
+
+    def close(self) -> None:
+        self.robot.close()  # the program stops the arm (stopl) and ends; never raises
+
+
+class _UrRtdeBackend:
+    """backend = "ur_rtde": the ur_rtde package in a Python I/O thread behind rgc.QueueRobot."""
+
+    name = "ur_rtde"
+
+    def __init__(self, cfg: URConfig, dry_run: bool, factories: dict, override_safety_limits: bool) -> None:
+        self.cfg = cfg
+        self.ur = URRobot(cfg, dry_run=dry_run, override_safety_limits=override_safety_limits, **factories)
+        self.ur.connect()  # ur_rtde's control script is uploaded; its RTDE watchdog is set in arm()
+        self.rate_hz = self.ur.rate_hz
+        self.controller_version = self.ur.controller_version
+        self.robot = rgc.QueueRobot(6)
+        self.io: UrRtdeIO | None = None
+        self._last_mode = 1
+        self.events: list[dict] = []
+
+    def start_position(self) -> np.ndarray:
+        return np.asarray(self.ur.read_sample().tcp_position(), dtype=float)
+
+    def arm(self, zero: bool, should_stop) -> dict | None:
+        """Payload, RTDE watchdog, F/T zeroing, then the I/O thread (kicking from here on); the loop
+        starts next."""
+        self.ur.prepare()
+        self.events.append({"type": "phase", "name": "watchdog", "watchdog_hz": self.cfg.watchdog_hz})
+        info = zero_ft_sensor(self.ur, should_stop) if zero else None
+        # the I/O thread stops the arm when the tick's commands stop coming for longer than the
+        # overrun budget (the tick's thread hung), counted from the first command
+        self.io = UrRtdeIO(self.ur, self.robot, max_silent_periods=max(5, self.cfg.max_consecutive_overruns))
+        self.io.start()
+        return info
+
+    def halt_io(self) -> None:
+        if self.io is not None:
+            self.io.halt()
+            self.events.extend(self.io.events)
+            self._last_mode = int(self.io.safety_mode)
+            self.io = None
+
+    def safety_mode(self) -> int:
+        return int(self.io.safety_mode) if self.io is not None else self._last_mode
+
+    def close(self) -> None:
+        self.halt_io()
+        self.ur.close()  # speedStop, stopScript, disconnect; never raises
+
+
+def connect_backend(cfg: URConfig, *, dry_run: bool = False, factories: dict | None = None,
+                    override_safety_limits: bool = False):
+    """The connected backend of `cfg` (injected ur_rtde factories imply backend ur_rtde)."""
+    if factories or cfg.backend == "ur_rtde":
+        return _UrRtdeBackend(cfg, dry_run, factories or {}, override_safety_limits)
+    return _RtdeBackend(cfg, dry_run)
+
+
+# ------------------------------------------------------------------------------------------------
+# The trial
+# ------------------------------------------------------------------------------------------------
+
+
+def _columns(names: list[str], rows: np.ndarray) -> dict:
+    """Telemetry rows of the loop as typed columns; a flag the robot cannot know (NaN, e.g.
+    learner_saturated) is stored as false, as the writer stores flags as booleans."""
+    from rgc.sim.telemetry import BOOL_COLUMNS, typed_column
+
+    out = {}
+    for i, n in enumerate(names):
+        v = rows[:, i]
+        if n in BOOL_COLUMNS:
+            v = np.nan_to_num(v, nan=0.0)
+        out[n] = typed_column(n, v)
+    return out
+
+
+def _warm_up_writer(names: list[str]) -> None:
+    """Build and write one Arrow batch of these columns to memory before the loop starts: the first
+    batch pays pyarrow's one-time set-up (tens of ms holding the GIL, measured), which would
+    otherwise land on the writer thread mid-trial and starve the ur_rtde I/O thread of the GIL."""
+    import io
+
+    import pyarrow as pa
+    import pyarrow.ipc as ipc
+
+    batch = pa.RecordBatch.from_pydict(_columns(names, np.zeros((1, len(names)))))
+    with ipc.new_stream(io.BytesIO(), batch.schema) as w:
+        w.write_batch(batch)
+
+
+def _loop_params(cfg: URConfig, rate_hz: float) -> "rgc.RealtimeLoopParams":
+    p = rgc.RealtimeLoopParams()
+    p.period_s = 1.0 / rate_hz
+    p.max_consecutive_overruns = int(cfg.max_consecutive_overruns)
+    p.heartbeat_timeout_s = float(cfg.heartbeat_timeout_s)
+    # mlockall would lock (and fault in) the whole interpreter's memory in start(), between the
+    # robot's last watchdog kick and the loop's first tick; the loop allocates nothing once running
+    # and prefaults its stack, so it runs without it here
+    p.lock_memory = False
+    if cfg.rt_priority > 0:
+        p.policy = rgc.RealtimePolicy.BestEffort
+        p.priority = int(cfg.rt_priority)
+    else:
+        p.policy = rgc.RealtimePolicy.Off
+    p.validate()
+    return p
+
+
+_LOOP_FAULTS = {
+    "Overruns": ("loop", "overrun", "periods in a row over budget; the loop stopped the arm"),
+    "HeartbeatLost": ("supervisor", "heartbeat_lost", "the Python side fell silent; the supervisor stopped the arm"),
+    "CommandRejected": ("guard", "CommandRejected", "a command was refused by the last check; arm stopped"),
+    "RobotException": ("robot", "exception", "the robot backend raised; arm stopped"),
+}
+
+
+def run_session(backend, params, trajectory, session_params, loop_params, *, decimation: int, snapshot_every: int,
+                writer, speech, live: bool, should_stop: Callable[[], bool], zero: bool = False,
+                start_event: dict | None = None, on_rows: Callable[[np.ndarray], None] | None = None) -> tuple[LoopResult, Any]:
+    """Run one trial on `backend` through rgc.SessionLoop until the tick ends it (completed, time
+    limit, stalled, protective stop), the loop stops the arm (overruns, supervisor, refused command,
+    backend exception), SIGTERM (`should_stop`) or Ctrl-C. The loop is built first; then
+    ``backend.arm(zero)`` (control, watchdog, F/T zeroing) and at once the loop's start, so no
+    watchdog of the robot's goes unkicked in between. Returns (LoopResult, the session)."""
+    loop = rgc.SessionLoop(backend.robot, params, trajectory, session_params, loop_params, decimation, snapshot_every,
+                           "monotonic")
+    names = list(loop.columns)
+    i_rep, i_out, i_t = names.index("repetition"), names.index("outward"), names.index("t")
+    pending: list[np.ndarray] = []
+    events: list[dict] = []
+    last = {"rep": 0, "outward": True}
+    rows_total = 0
+
+    def drain() -> None:
+        nonlocal rows_total
+        rows = loop.pop_rows()
+        if not len(rows):
+            return
+        rows_total += len(rows)
+        if on_rows is not None:
+            on_rows(rows)
+        # the phase events of the simulator (a new pass) from the rows
+        for r in rows[np.r_[True, np.diff(rows[:, i_rep]) != 0] | np.r_[True, np.diff(rows[:, i_out]) != 0]]:
+            rep, outward = int(r[i_rep]), bool(r[i_out])
+            if rep != last["rep"] or outward != last["outward"]:
+                e = {"type": "phase", "t": float(r[i_t]), "phase": "outward" if outward else "back", "repetition": rep}
+                events.append(e)
+                writer.event(e)
+                last["rep"], last["outward"] = rep, outward
+        if live:
+            writer.append(_columns(names, rows))
+        else:
+            pending.append(rows)
+
+    _warm_up_writer(names)
+    reason = None
+    error: BaseException | None = None
+    # A Python thread waiting for the GIL waits up to the switch interval (5 ms by default): the
+    # ur_rtde I/O thread must get it within a fraction of a period, or the tick sees stale samples.
+    switch = sys.getswitchinterval()
+    sys.setswitchinterval(min(switch, 0.0005))
+    # A full collection of the interpreter's heap holds the GIL for tens to hundreds of ms (120 ms
+    # measured under pytest): collect now, then none while the trial runs (re-enabled after it).
+    gc_was_enabled = gc.isenabled()
+    gc.collect()
+    gc.disable()
+    try:
+        info = backend.arm(zero, should_stop)
+        loop.start()
+        if info is not None:
+            e = {"type": "phase", "name": "ft_zeroed", **info}
+            events.append(e)
+        for e in backend.events:  # the backend's set-up events (watchdog), before the trial's
+            writer.event(e)
+        backend.events = []
+        for e in events:
+            writer.event(e)
+        events.clear()
+        if start_event is not None:
+            writer.event(start_event)
+        k = 0
+        while not loop.finished:
+            loop.heartbeat()
+            k += 1
+            if k % 10 == 0:  # every ~50 ms: the rows wait in the loop's queue (32 s at 500 Hz)
+                drain()
+            snap = loop.pop_snapshot()
+            if snap is not None and speech is not None:
+                u = speech.decide(snap)
+                if u is not None:
+                    loop.push_utterance(u[0], u[1], u[2], u[3], u[4])
+            if speech is not None:
+                for m in speech.measured():  # the spoken duration corrects the speaking window
+                    loop.push_utterance(m[0], m[1], m[2], m[3], m[4])
+            if should_stop() and reason is None:
+                reason = "sigterm"
+                events.append({"type": "phase", "name": "sigterm"})
+                loop.request_stop()
+            time.sleep(0.005)
+    except KeyboardInterrupt as exc:
+        reason, error = "interrupted", exc
+        events.append({"type": "phase", "name": "interrupted"})
+        loop.request_stop()
+    finally:
+        loop.join()
+        backend.halt_io()
+        sys.setswitchinterval(switch)
+        if gc_was_enabled:
+            gc.enable()
+        drain()
+    try:
+        loop.rethrow_if_failed()
+    except Exception as exc:  # noqa: BLE001 - the backend raised on the loop thread; the arm was stopped first
+        error = exc
+    stats = loop.statistics
+    session = loop.session
+    phase = session.phase.name
+    phase_name = {"Running": "running", "Completed": "completed", "TimeLimit": "time_limit",
+                  "ProtectiveStop": "protective_stop", "Stalled": "stalled"}[phase]
+    stop = str(stats["stop_reason"]).split(".")[-1]
+    # backend faults first (ur_rtde's I/O thread), then the loop's, then the safety layer's
+    events.extend(backend.events)
+    backend.events = []
+    if stop in _LOOP_FAULTS:
+        source, fault, message = _LOOP_FAULTS[stop]
+        if error is not None and stop == "RobotException":
+            message = f"{message}: {error}"
+        events.append({"type": "fault", "source": source, "fault": fault, "t": session.t, "message": message})
+    if phase_name == "protective_stop":
+        ev = session.safety.event
+        name = str(ev.fault).split(".")[-1]
+        e = {"type": "fault", "source": "safety", "fault": name, "t": float(ev.t), "value": float(ev.value),
+             "message": f"safety layer: {name} (value {float(ev.value):.4g}); trial stopped, not resumed"}
+        if name in ("RobotProtectiveStop", "RobotEmergencyStop"):
+            mode = backend.safety_mode()
+            e.update(source="robot", safety_mode=mode, ur_safety_mode=SAFETY_MODES.get(mode, str(mode)),
+                     message=f"robot entered {SAFETY_MODES.get(mode, str(mode))}; trial stopped, not resumed")
+        events.append(e)
+    if reason is None:
+        if error is not None:
+            reason = "exception"
+        elif any(e["type"] == "fault" for e in events):
+            reason = "fault"
+        else:
+            reason = phase_name
+    events.append({"type": "phase", "t": session.t, "phase": phase_name})
+    if not live:
+        for rows in pending:
+            writer.append(_columns(names, rows))
+    result = LoopResult(reason=reason, periods=int(stats["ticks"]), duration_s=float(session.t),
+                        overruns=int(stats["overruns"]), statistics=dict(stats), events=events, error=error)
+    result.statistics["rows"] = rows_total
+    result.statistics["rows_dropped"] = int(loop.rows_dropped)
+    result.statistics["phase"] = phase_name
+    return result, session
 
 
 def hardware_trial_function(cfg: URConfig, *, dry_run: bool = False, control_factory: Callable | None = None,
@@ -169,88 +399,105 @@ def hardware_trial_function(cfg: URConfig, *, dry_run: bool = False, control_fac
                             override_safety_limits: bool = False):
     """A run_trial-compatible callable that runs the trial on the robot of `cfg`.
 
-    Fails early (before the study prepares the trial) with one HardwareError line when ur_rtde is
-    missing, nothing answers at the robot's address, or the controller is not installed.
+    Fails early (before the study prepares the trial) with one HardwareError line when the backend
+    is missing (ur_rtde not installed) or nothing answers at the robot's address. Injected ur_rtde
+    factories (tests: rgc.robots.ur_rtde_double) select the ur_rtde backend.
     """
-    import importlib.util
-
     from .ur import RTDE_PORT, _import_ur_rtde, probe
 
     cfg.validate(override_safety_limits)
-    if receive_factory is None:
-        _import_ur_rtde("rtde_receive")
-        _import_ur_rtde("rtde_control")
+    factories = {k: v for k, v in (("control_factory", control_factory), ("receive_factory", receive_factory),
+                                   ("dashboard_factory", dashboard_factory)) if v is not None}
+    if not factories:
+        if cfg.backend == "ur_rtde":
+            _import_ur_rtde("rtde_receive")
+            _import_ur_rtde("rtde_control")
         probe(cfg.host, RTDE_PORT, cfg.connect_timeout_s)
-    if not hasattr(rgc, "GuidanceController") or importlib.util.find_spec("rgc.config") is None:
-        raise HardwareError("this installation of rgc has no guidance controller "
-                            "(rgc.GuidanceController / rgc.config): cannot run a trial")
 
     def run_trial(condition: str, P: int, V: int, seed: int = 0, out: str | None = None,
                   config: dict | None = None) -> HardwareTrialResult:
         from rgc.config import load_controller_params
+        from rgc.safety import override_record
         from rgc.sim.telemetry import TrialWriter, read_trial
+        from rgc.sim.trial import resolve_trial_config
 
+        if condition == "verbal_only":
+            raise HardwareError(HAND_TRIAL_HINT)
         if condition not in MODES:
             raise HardwareError(f"condition {condition!r} runs in simulation only (it needs the simulated "
                                 f"learner); on a real robot use one of {', '.join(MODES)}")
         if out is None:
             raise HardwareError("a real trial needs an output folder (--out)")
-        config = dict(config or {})
-        trial = dict(config.get("trial", {}))
-        sim = dict(config.get("sim", {}))
-        ctrl = dict(config.get("controller", {}))
-        ctrl["mode"] = MODES[condition]
-        if "repetitions" in trial:  # as the simulated trial does
-            passes = dict(ctrl.get("passes") or {})
-            passes.setdefault("repetitions", int(trial["repetitions"]))
-            ctrl["passes"] = passes
-        params = load_controller_params(ctrl)
-        reference = cfg.reference_csv or (None if sim.get("reference", "builtin") == "builtin" else sim["reference"])
-        time_limit_s = float(trial.get("time_limit_s", 120.0))
-        decimation = int(trial.get("telemetry_decimation", 1))
-        robot = URRobot(cfg, control_factory=control_factory, receive_factory=receive_factory,
-                        dashboard_factory=dashboard_factory, dry_run=dry_run,
-                        override_safety_limits=override_safety_limits)
-        robot.connect()
-        try:
-            start = robot.read_sample()
-            trajectory = default_trajectory(start.tcp_position(), reference, int(sim.get("reference_seed", 0)))
-            controller = rgc.GuidanceController(params, trajectory)
-        except BaseException:
-            robot.close()
-            raise
-        with TrialWriter(out) as writer:
-            from .speech import HardwareSpeech
-
-            speech = HardwareSpeech(condition, config.get("speech") or {}, writer, seed=seed,
-                                    engine=str(sim.get("speech_engine", "auto")), wpm=float(sim.get("wpm", 175.0)),
-                                    chunk_s=float(sim.get("chunk_s", 0.1)), play=not cfg.mute)
-            tick = ControllerTick(controller, speech)
-            from rgc.safety import override_record
-
-            safety_record = override_record(safety_params(cfg.safety, override_safety_limits), override_safety_limits)
-            writer.event({"type": "phase", "name": "hardware", "robot": cfg.robot, "host": cfg.host,
-                          "controller_version": robot.controller_version, "rate_hz": robot.rate_hz,
-                          "dry_run": dry_run, "condition": condition, "P": P, "V": V, "seed": seed,
-                          **safety_record})
-            recorder = TelemetryRecorder(writer, tick, decimation, live=cfg.telemetry_live)
-            try:
-                result = run_loop(robot, tick, max_periods=int(time_limit_s * robot.rate_hz), on_period=recorder,
+        # The simulator's trial config, defaults and checks: one time limit, one decimation, one chunk.
+        run_cfg = resolve_trial_config({k: v for k, v in (config or {}).items() if k != "learner"})
+        trial, sim = run_cfg["trial"], run_cfg["sim"]
+        backend = connect_backend(cfg, dry_run=dry_run, factories=factories,
                                   override_safety_limits=override_safety_limits)
-            finally:
-                speech.close()
-            recorder.finish()
-            for e in result.events:
-                writer.event(e)
-            writer.event({"type": "phase", "name": "loop_timing", "periods": result.periods,
-                          "overruns": result.overruns,
-                          "body_p50_s": float(np.percentile(result.body_s, 50)) if result.periods else None,
-                          "body_p99_s": float(np.percentile(result.body_s, 99)) if result.periods else None})
+        rate = backend.rate_hz
+        chunk_ticks = max(1, int(round(float(sim["chunk_s"]) * rate)))
+        ctrl = dict(run_cfg["controller"])
+        ctrl["mode"] = MODES[condition]
+        rollout = dict(ctrl.get("rollout") or {})
+        rollout.setdefault("every_k_ticks", chunk_ticks)  # computed on the tick each speech decision reads
+        ctrl["rollout"] = rollout
+        passes = dict(ctrl.get("passes") or {})
+        passes.setdefault("repetitions", int(trial["repetitions"]))
+        ctrl["passes"] = passes
+        decimation = 1 if trial["telemetry"] == "full" else int(trial["telemetry_decimation"])
+        limits = safety_params(cfg.safety, override_safety_limits)
+        safety_record = override_record(limits, override_safety_limits)
+        try:
+            params = load_controller_params(ctrl)
+            gp = rgc.GuidanceSessionParams()
+            gp.orientation_gain = float(cfg.orientation_gain)
+            gp.time_limit_s = float(trial["time_limit_s"])
+            gp.safety = limits
+            gp.override_safety_limits = bool(override_safety_limits)
+            gp.validate()
+            loop_params = _loop_params(cfg, rate)
+            with _SigtermToStop() as sigterm:
+                should_stop = lambda: sigterm.requested  # noqa: E731
+                start = backend.start_position()
+                reference = cfg.reference_csv or (None if sim["reference"] == "builtin" else sim["reference"])
+                trajectory = default_trajectory(start, reference, int(sim["reference_seed"]))
+                with TrialWriter(out, float(sim["flush_interval_s"]), telemetry=trial["telemetry"] != "none") as writer:
+                    writer.event({"type": "phase", "name": "hardware", "robot": cfg.robot, "host": cfg.host,
+                                  "backend": backend.name, "controller_version": backend.controller_version,
+                                  "rate_hz": rate, "dry_run": dry_run, "condition": condition, "P": P, "V": V,
+                                  "seed": seed, **safety_record})
+                    start_event = {"type": "phase", "t": 0.0, "phase": "start", "condition": condition,
+                                   "name": "start", "position": [float(v) for v in start], "dry_run": dry_run}
+                    from .speech import HardwareSpeech
+
+                    speech = HardwareSpeech(condition, run_cfg["speech"], writer, seed=seed,
+                                            engine=str(sim["speech_engine"]), wpm=float(sim["wpm"]),
+                                            chunk_s=float(sim["chunk_s"]), play=not cfg.mute)
+                    try:
+                        result, session = run_session(
+                            backend, params, trajectory, gp, loop_params, decimation=decimation,
+                            snapshot_every=chunk_ticks, writer=writer, speech=speech, live=cfg.telemetry_live,
+                            should_stop=should_stop, zero=cfg.zero_ft, start_event=start_event)
+                    finally:
+                        speech.close()
+                    for e in result.events:
+                        writer.event(e)
+                    s = result.statistics
+                    writer.event({"type": "phase", "name": "loop_timing", "periods": result.periods,
+                                  "overruns": result.overruns, "wake_latency_p50_us": s["wake_latency_p50_us"],
+                                  "wake_latency_p99_us": s["wake_latency_p99_us"],
+                                  "wake_latency_max_us": s["wake_latency_max_us"], "compute_p50_us": s["compute_p50_us"],
+                                  "compute_p99_us": s["compute_p99_us"], "sched_fifo": s["sched_fifo"],
+                                  "rt_priority": cfg.rt_priority, "grant": s["grant_detail"],
+                                  "rows_dropped": s["rows_dropped"], "backend": backend.name})
+        except TrialStop as stop:  # SIGTERM while zeroing
+            raise HardwareError(f"trial stopped by SIGTERM before it started (arm stopped; files in {out})") from None
+        finally:
+            backend.close()
         if isinstance(result.error, KeyboardInterrupt):
             raise result.error
         if result.error is not None:
             if isinstance(result.error, rgc.Error):
-                raise result.error
+                raise HardwareError(f"trial stopped: {result.error} (arm stopped; files in {out})") from None
             raise HardwareError(f"trial stopped by {type(result.error).__name__}: {result.error} "
                                 f"(arm stopped; files in {out})") from result.error
         if result.reason == "sigterm":
@@ -260,8 +507,8 @@ def hardware_trial_function(cfg: URConfig, *, dry_run: bool = False, control_fac
                 print(f"warning: trial stopped at t = {e.get('t')}: {e['message']} (docs/hardware.md, "
                       "'When it stops')", file=sys.stderr)
         files = read_trial(out)
-        completed = result.reason == "completed" and bool(tick.out.completed)
-        return HardwareTrialResult(telemetry=files.telemetry, events=files.events, completed=completed,
-                                   duration=result.duration_s, loop=result, safety=safety_record)
+        phase = result.statistics["phase"]
+        return HardwareTrialResult(telemetry=files.telemetry, events=files.events, completed=phase == "completed",
+                                   duration=result.duration_s, loop=result, phase=phase, safety=safety_record)
 
     return run_trial

@@ -1,13 +1,12 @@
 """A real UR5e / UR5 (CB3) behind rgc's robot interface, through ur_rtde (docs/hardware.md).
 
-``URRobot`` is the backend, an ``rgc.RobotInterface`` like the simulated arm: ``read_state()`` ->
-``rgc.RobotState``, ``write_command(rgc.RobotCommand)``, ``stop()``. ``run_loop`` paces a control
-tick at the robot's rate with ur_rtde's ``initPeriod()``/``waitPeriod()``, kicks the RTDE watchdog
-every period, passes every sample and every command through the C++ safety layer
-(``rgc.SafetyLayer``, docs/safety.md), watches the robot's safety mode, and stops the arm on every
-way out (normal end, exception, Ctrl-C, SIGTERM). ``zero_ft_sensor`` zeroes the F/T sensor only when the
-arm is still and unloaded. ``ForceFilter`` holds the prototype's optional soft deadband and
-exponential smoothing.
+``URConfig`` is the hardware config of both backends. ``URRobot`` is the ur_rtde backend: connect,
+payload and RTDE watchdog (``prepare``), ``read_sample`` / ``write_command`` / ``stop``. Its I/O
+runs in a thread of its own, ``UrRtdeIO``, which exchanges state and commands with the C++ tick
+(``rgc.SessionLoop`` running ``rgc::GuidanceSession``) through ``rgc.QueueRobot``'s lock-free
+queues: nothing of the tick (safety layer, force filter, controller, orientation hold, last check)
+runs in Python. ``zero_ft_sensor`` / ``zero_ft_sensor_rtde`` zero the F/T sensor before a trial, only
+when the arm is still and unloaded.
 
 ur_rtde is the optional extra ``rgc[ur]``. The backend takes factories for the control, receive
 and dashboard interfaces; they default to the real modules and are imported only when a robot is
@@ -17,7 +16,6 @@ actually connected, so this module imports without ur_rtde (tests inject
 from __future__ import annotations
 
 import dataclasses
-import gc
 import math
 import signal
 import socket
@@ -98,15 +96,16 @@ class URConfig:
     still_window_s: float = 0.5           # [s]
     still_timeout_s: float = 5.0          # [s] give up (refuse) if no still window within this
     zero_max_force: float = 10.0          # [N] refuse to zero above this |F| during the still window
-    # Force handling, per tick (defaults: the paper, no filter; prototype: 2.0 and 0.75).
-    force_deadband: float = 0.0           # [N] soft deadband: f < d -> max(0, 2 f - d); 0 = off
-    force_smoothing_tau_s: float = 0.0    # [s] exponential smoothing time constant; 0 = off
+    # The tick (rgc::GuidanceSession on rgc.SessionLoop's thread). The F/T filter is the controller's
+    # [force_filter] (docs/controller.md), the same in simulation and on the robot.
     orientation_gain: float = 1.0         # [1/s] hold the start orientation: w = k * rotvec(R0 R^T)
-    max_consecutive_overruns: int = 10    # loop bodies in a row longer than a period -> stop
+    max_consecutive_overruns: int = 10    # periods in a row over budget -> the loop stops the arm
+    heartbeat_timeout_s: float = 0.25     # [s] the C++ loop stops the arm when Python is silent this long
     telemetry_live: bool = True           # write telemetry during the trial (crash-tolerant) or after it
     mute: bool = False                    # render speech (durations, events) but do not play it
-    rt_priority: int = 0                  # SCHED_FIFO priority of the loop thread and ur_rtde's threads
-                                          # (1-99; 0 = ordinary scheduling); best effort, reported
+    rt_priority: int = 0                  # SCHED_FIFO priority of the C++ loop thread, the ur_rtde I/O
+                                          # thread and ur_rtde's own threads (1-99; 0 = ordinary
+                                          # scheduling); best effort, reported
     reference_csv: str | None = None      # recorded path (base frame) for real trials; None: built-in exercise
     safety: dict = field(default_factory=dict)  # rgc.SafetyParams fields (+ workspace_lower/upper)
 
@@ -136,7 +135,7 @@ class URConfig:
                 bad(name, "expected an integer")
         for name in ("rate_hz", "connect_timeout_s", "watchdog_hz", "speedl_acceleration", "stop_acceleration",
                      "payload_kg", "still_speed", "still_window_s", "still_timeout_s", "zero_max_force",
-                     "force_deadband", "force_smoothing_tau_s", "orientation_gain"):
+                     "orientation_gain", "heartbeat_timeout_s"):
             v = getattr(self, name)
             if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating))):
                 bad(name, "expected a number")
@@ -164,10 +163,10 @@ class URConfig:
             bad("payload_kg", "must be in [0, 5] kg (UR5e payload)")
         if len(self.payload_cog_m) != 3 or not all(math.isfinite(c) for c in self.payload_cog_m):
             bad("payload_cog_m", "must be 3 finite numbers [m]")
-        for name in ("force_deadband", "force_smoothing_tau_s", "orientation_gain"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                bad(name, "must be a finite number >= 0")
+        if not (math.isfinite(self.orientation_gain) and 0 <= self.orientation_gain <= 10):
+            bad("orientation_gain", "must be a finite number in [0, 10] [1/s]")
+        if not (math.isfinite(self.heartbeat_timeout_s) and 0 < self.heartbeat_timeout_s <= 0.5):
+            bad("heartbeat_timeout_s", "must be in (0, 0.5] s (the supervisor's ceiling)")
         if self.max_consecutive_overruns < 1:
             bad("max_consecutive_overruns", "must be >= 1")
         if not (isinstance(self.rt_priority, int) and 0 <= self.rt_priority <= 99):
@@ -190,6 +189,8 @@ class URConfig:
         names = {f.name for f in dataclasses.fields(cls)}
         d = dict(d)
         for key in d:
+            if key in MOVED_KEYS:
+                raise rgc.ConfigError(f"hardware config: {key} is no longer a hardware setting: {MOVED_KEYS[key]}")
             if key not in names:
                 raise rgc.ConfigError(f"hardware config: unknown key {key!r} (known: {', '.join(sorted(names))})")
         if "safety" in d and not isinstance(d["safety"], dict):
@@ -200,6 +201,15 @@ class URConfig:
                 raise rgc.ConfigError(f"hardware config: payload_cog_m = {cog!r}: must be 3 numbers [m]")
             d["payload_cog_m"] = tuple(float(c) for c in cog)
         return cls(**d).validate(override_safety_limits)
+
+
+#: Keys of earlier hardware configs and where their setting lives now.
+MOVED_KEYS = {
+    "force_deadband": "the controller's F/T filter does it in simulation and on the robot alike: "
+                      "[controller.force_filter] kind = \"ewma\", deadband_N (docs/controller.md)",
+    "force_smoothing_tau_s": "the controller's F/T filter does it in simulation and on the robot alike: "
+                             "[controller.force_filter] kind = \"ewma\", ewma_time_constant_s (docs/controller.md)",
+}
 
 
 def safety_params(d: dict, override_safety_limits: bool = False) -> "rgc.SafetyParams":
@@ -328,64 +338,6 @@ def _rotvec_rows(rx: float, ry: float, rz: float) -> tuple:
 def rotvec_to_matrix(r: Sequence[float]) -> np.ndarray:
     """Rodrigues: axis-angle [rad] (3,) -> rotation matrix (3, 3)."""
     return np.array(_rotvec_rows(float(r[0]), float(r[1]), float(r[2])))
-
-
-def quat_from_rotvec(r: Sequence[float]) -> tuple[float, float, float, float]:
-    """Axis-angle [rad] -> unit quaternion (w, x, y, z)."""
-    rx, ry, rz = float(r[0]), float(r[1]), float(r[2])
-    th = math.sqrt(rx * rx + ry * ry + rz * rz)
-    if th < 1e-12:
-        return (1.0, 0.5 * rx, 0.5 * ry, 0.5 * rz)
-    k = math.sin(0.5 * th) / th
-    return (math.cos(0.5 * th), k * rx, k * ry, k * rz)
-
-
-# ------------------------------------------------------------------------------------------------
-# Force handling
-# ------------------------------------------------------------------------------------------------
-
-
-class ForceFilter:
-    """The per-tick force path: optional soft deadband, then optional exponential smoothing.
-
-    Paper default: both off (F_h is the zeroed sensor reading). Prototype (implementation notes,
-    "Force sensing"): deadband 2 N with f -> max(0, 2 f - 2) below it, direction kept, then an
-    exponential moving average with time constant 0.75 s. With a deadband d the map is
-    f -> max(0, 2 f - d) for f < d (continuous at f = d, zero below d / 2). Plain floats: this
-    runs in every period of the hardware loop.
-    """
-
-    def __init__(self, deadband: float = 0.0, tau_s: float = 0.0) -> None:
-        self.deadband = float(deadband)  # [N]
-        self.tau_s = float(tau_s)        # [s]
-        self._y = [0.0, 0.0, 0.0]
-        self._started = False
-
-    def reset(self) -> None:
-        self._y = [0.0, 0.0, 0.0]
-        self._started = False
-
-    def __call__(self, F: Sequence[float], dt: float) -> list[float]:
-        """Filter one force sample F [N] (3 numbers) taken dt [s] after the previous one."""
-        x0, x1, x2 = float(F[0]), float(F[1]), float(F[2])
-        d = self.deadband
-        if d > 0.0:
-            f = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
-            if f < d:
-                k = (max(0.0, 2.0 * f - d) / f) if f > 0.0 else 0.0
-                x0, x1, x2 = k * x0, k * x1, k * x2
-        if self.tau_s > 0.0:
-            y = self._y
-            if not self._started:
-                y[0], y[1], y[2] = x0, x1, x2
-                self._started = True
-            else:
-                a = 1.0 - math.exp(-dt / self.tau_s)
-                y[0] += a * (x0 - y[0])
-                y[1] += a * (x1 - y[1])
-                y[2] += a * (x2 - y[2])
-            return [y[0], y[1], y[2]]
-        return [x0, x1, x2]
 
 
 # ------------------------------------------------------------------------------------------------
@@ -566,66 +518,12 @@ class URRobot(rgc.RobotInterface):
 
 
 # ------------------------------------------------------------------------------------------------
-# Zeroing the F/T sensor
-# ------------------------------------------------------------------------------------------------
-
-
-def zero_ft_sensor(robot: URRobot, should_stop: Callable[[], bool] = lambda: False) -> dict:
-    """Zero the F/T sensor once the arm has been still and unloaded for a window.
-
-    Paced at the robot's rate (kicking the watchdog): waits up to still_timeout_s for still_window_s
-    in which |v_tcp| < still_speed; then, if max |F| in that window exceeds zero_max_force, refuses
-    (someone or something is loading the arm) without zeroing. Returns what it saw.
-    `should_stop()` is polled once a period (SIGTERM): True raises TrialStop("sigterm").
-    \\throws ZeroingRefused.
-    """
-    cfg = robot.config
-    n_window = max(1, int(round(cfg.still_window_s * robot.rate_hz)))
-    n_max = int(math.ceil(cfg.still_timeout_s * robot.rate_hz))
-    speeds: list[float] = []
-    forces: list[float] = []
-    c = robot.control
-    r = robot.receive
-    for _ in range(n_max):
-        if should_stop():
-            raise TrialStop("sigterm", {"type": "phase", "name": "sigterm"})
-        t0 = c.initPeriod()
-        v = r.getActualTCPSpeed()
-        F = r.getActualTCPForce()
-        mode = int(r.getSafetyMode())
-        c.kickWatchdog()
-        if mode not in SAFETY_MODES_RUN:
-            raise ZeroingRefused(f"not zeroing the F/T sensor: the robot is in {SAFETY_MODES.get(mode, mode)}")
-        speed = math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
-        if speed >= cfg.still_speed:
-            speeds.clear()
-            forces.clear()
-        else:
-            speeds.append(speed)
-            forces.append(math.sqrt(F[0] ** 2 + F[1] ** 2 + F[2] ** 2))
-        if len(speeds) >= n_window:
-            f_max = max(forces)
-            if f_max > cfg.zero_max_force:
-                raise ZeroingRefused(
-                    f"not zeroing the F/T sensor: |F| reached {f_max:.1f} N > {cfg.zero_max_force:g} N while "
-                    "the arm was still; take hands and objects off the arm (check the payload) and retry")
-            if not c.zeroFtSensor():
-                raise ZeroingRefused("zeroFtSensor() was refused by the robot")
-            c.waitPeriod(t0)
-            return {"f_max_before": f_max, "speed_max": max(speeds), "window_s": cfg.still_window_s}
-        c.waitPeriod(t0)
-    raise ZeroingRefused(
-        f"not zeroing the F/T sensor: the arm did not stay still (|v| < {cfg.still_speed:g} m/s) for "
-        f"{cfg.still_window_s:g} s within {cfg.still_timeout_s:g} s")
-
-
-# ------------------------------------------------------------------------------------------------
-# The loop
+# Zeroing the F/T sensor (before the trial; not part of the tick)
 # ------------------------------------------------------------------------------------------------
 
 
 class TrialStop(Exception):
-    """Raised inside the loop to end it early; `reason` becomes the result's reason."""
+    """Raised to end a trial's preparation early; `reason` becomes the result's reason."""
 
     def __init__(self, reason: str, event: dict | None = None) -> None:
         super().__init__(reason)
@@ -633,26 +531,111 @@ class TrialStop(Exception):
         self.event = event
 
 
-@dataclass
-class LoopResult:
-    """What a run_loop call did."""
+class _StillWindow:
+    """The zeroing rule of both backends: wait up to still_timeout_s for still_window_s in which
+    |v_tcp| < still_speed; refuse if max |F| in that window exceeds zero_max_force."""
 
-    reason: str                     # completed | fault | sigterm | interrupted | exception
-    periods: int                    # control periods run
-    duration_s: float               # [s] robot time from the first to the last sample
-    body_s: np.ndarray              # [s] per period: from the read to speedL + kickWatchdog (perf_counter)
-    work_s: np.ndarray              # [s] per period: body_s + on_period (telemetry); > period = overrun
-    overruns: int                   # periods whose body took longer than a period
-    events: list[dict]              # phase and fault events (events.jsonl objects)
-    error: BaseException | None = None
+    def __init__(self, cfg: URConfig, rate_hz: float) -> None:
+        self.cfg = cfg
+        self.n_window = max(1, int(round(cfg.still_window_s * rate_hz)))
+        self.n_max = int(math.ceil(cfg.still_timeout_s * rate_hz))
+        self.speeds: list[float] = []
+        self.forces: list[float] = []
 
-    @property
-    def completed(self) -> bool:
-        return self.reason == "completed"
+    def add(self, v: Sequence[float], F: Sequence[float], mode: int) -> bool:
+        """One sample (TCP twist [m/s], wrench [N], UR safety mode); True once the window is
+        complete and the arm unloaded (zero now). \throws ZeroingRefused."""
+        cfg = self.cfg
+        if mode not in SAFETY_MODES_RUN:
+            raise ZeroingRefused(f"not zeroing the F/T sensor: the robot is in {SAFETY_MODES.get(mode, mode)}")
+        speed = math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
+        if speed >= cfg.still_speed:
+            self.speeds.clear()
+            self.forces.clear()
+            return False
+        self.speeds.append(speed)
+        self.forces.append(math.sqrt(F[0] ** 2 + F[1] ** 2 + F[2] ** 2))
+        if len(self.speeds) < self.n_window:
+            return False
+        f_max = max(self.forces)
+        if f_max > cfg.zero_max_force:
+            raise ZeroingRefused(
+                f"not zeroing the F/T sensor: |F| reached {f_max:.1f} N > {cfg.zero_max_force:g} N while "
+                "the arm was still; take hands and objects off the arm (check the payload) and retry")
+        return True
+
+    def info(self) -> dict:
+        return {"f_max_before": max(self.forces), "speed_max": max(self.speeds), "window_s": self.cfg.still_window_s}
+
+    def timeout(self) -> ZeroingRefused:
+        cfg = self.cfg
+        return ZeroingRefused(
+            f"not zeroing the F/T sensor: the arm did not stay still (|v| < {cfg.still_speed:g} m/s) for "
+            f"{cfg.still_window_s:g} s within {cfg.still_timeout_s:g} s")
 
 
-#: A control tick: tick(k, state, dt) -> twist [m/s; rad/s] in base (6 numbers), or None to end.
-Tick = Callable[[int, URState, float], Sequence[float] | None]
+def zero_ft_sensor(robot: URRobot, should_stop: Callable[[], bool] = lambda: False) -> dict:
+    """Zero the F/T sensor (ur_rtde backend) once the arm has been still and unloaded for a window.
+
+    Paced at the robot's rate (kicking the watchdog): see _StillWindow. Returns what it saw.
+    `should_stop()` is polled once a period (SIGTERM): True raises TrialStop("sigterm").
+    \throws ZeroingRefused.
+    """
+    window = _StillWindow(robot.config, robot.rate_hz)
+    c = robot.control
+    r = robot.receive
+    for _ in range(window.n_max):
+        if should_stop():
+            raise TrialStop("sigterm", {"type": "phase", "name": "sigterm"})
+        t0 = c.initPeriod()
+        v = r.getActualTCPSpeed()
+        F = r.getActualTCPForce()
+        mode = int(r.getSafetyMode())
+        c.kickWatchdog()
+        if window.add(v, F, mode):
+            if not c.zeroFtSensor():
+                raise ZeroingRefused("zeroFtSensor() was refused by the robot")
+            c.waitPeriod(t0)
+            return window.info()
+        c.waitPeriod(t0)
+    raise window.timeout()
+
+
+def zero_ft_sensor_rtde(robot: "rgc.UrRtdeRobot", cfg: URConfig,
+                        should_stop: Callable[[], bool] = lambda: False) -> dict:
+    """The same zeroing on the C++ RTDE backend (connected with control): each fresh sample of the
+    still window is answered with Stop (the program's watchdog kick); then the program's
+    zero_ftsensor() is asked for (``UrRtdeRobot.zero_ft_sensor``, sent for 3 periods) and Stop
+    again. \throws ZeroingRefused, TrialStop("sigterm")."""
+    rate = cfg.effective_rate_hz
+    window = _StillWindow(cfg, rate)
+    stop = rgc.RobotCommand.stop(cfg.stop_acceleration)
+    seen = 0
+    last = None
+    deadline = time.monotonic() + cfg.still_timeout_s + 2.0  # fresh samples count; this bounds a stalled stream
+    while seen < window.n_max:
+        if should_stop():
+            raise TrialStop("sigterm", {"type": "phase", "name": "sigterm"})
+        if time.monotonic() > deadline:
+            break
+        s = robot.read_state()
+        robot.write_command(stop)
+        if s.sequence == last:
+            continue
+        last = s.sequence
+        seen += 1
+        if window.add(s.tcp_twist[:3], s.wrench_base[:3], int(robot.safety_mode)):
+            for _ in range(3):
+                robot.zero_ft_sensor()
+                robot.read_state()
+            robot.write_command(stop)
+            return window.info()
+    raise window.timeout()
+
+
+# ------------------------------------------------------------------------------------------------
+# The ur_rtde backend's I/O thread
+# ------------------------------------------------------------------------------------------------
 
 
 class _RealtimePriority:
@@ -687,7 +670,7 @@ class _RealtimePriority:
 
 
 class _SigtermToStop:
-    """While active (main thread only), SIGTERM sets a flag the loop checks once a period."""
+    """While active (main thread only), SIGTERM sets a flag the trial checks."""
 
     def __init__(self) -> None:
         self.requested = False
@@ -706,176 +689,92 @@ class _SigtermToStop:
             signal.signal(signal.SIGTERM, self._previous)
 
 
-def _layer_fault(layer) -> dict:
-    e = layer.event
-    name = e.fault.name
-    return {"type": "fault", "source": "safety", "fault": name, "t": e.t, "value": e.value,
-            "message": f"safety layer: {name} (value {e.value:.4g}); trial stopped"}
+class UrRtdeIO:
+    """ur_rtde's I/O in a thread of its own, connected to the C++ tick only through ``rgc.QueueRobot``.
 
-
-def orientation_hold(q0: Sequence[float], rotvec: Sequence[float], gain: float) -> tuple[float, float, float]:
-    """[rad/s] angular velocity (base) turning tool0 back to its start orientation q0 (w, x, y, z):
-    w = gain * rotvec(R0 R^T), R the orientation of the axis-angle `rotvec` [rad]. Plain floats."""
-    if gain <= 0.0:
-        return (0.0, 0.0, 0.0)
-    w1, x1, y1, z1 = q0
-    w2, x2, y2, z2 = quat_from_rotvec(rotvec)
-    x2, y2, z2 = -x2, -y2, -z2  # conjugate: R^T
-    w = w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2
-    x = w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2
-    y = w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2
-    z = w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2
-    if w < 0.0:  # the shorter way round
-        w, x, y, z = -w, -x, -y, -z
-    n = math.sqrt(x * x + y * y + z * z)
-    k = gain * (2.0 * math.atan2(n, w) / n if n > 1e-12 else 2.0)
-    return (k * x, k * y, k * z)
-
-
-def run_loop(robot: URRobot, tick: Tick, *, max_periods: int, zero: bool | None = None,
-             on_period: Callable[[int, URState, np.ndarray, np.ndarray, str, float], None] | None = None,
-             override_safety_limits: bool = False) -> LoopResult:
-    """Run `tick` once per robot period for at most max_periods, safely. Always stops the arm.
-
-    Order: payload and watchdog (``prepare``), F/T zeroing (if config.zero_ft / `zero`), then per
-    period: initPeriod -> read_sample -> safety mode check (a protective, safeguard or emergency stop
-    ends the trial with a fault event; never resumed) -> SafetyLayer.filter_input -> force filter
-    -> tick -> orientation hold -> SafetyLayer.filter_command -> write_command (speedL; zeros in a
-    dry run) -> kickWatchdog -> waitPeriod. A latched stop of the safety layer ends the trial too. On every exit (end of
-    periods, tick returning None, fault, exception, KeyboardInterrupt, SIGTERM): speedStop(),
-    stopScript(), disconnect. The Python garbage collector is off for the duration.
-
-    `tick` gets the state with ``wrench_base[:3]`` already filtered. `on_period(k, state, requested,
-    sent, status, body_s)` is called after each speedL for telemetry (requested = the tick's twist
-    with the orientation hold, sent = what the safety layer let through (speedL gets zeros instead in
-    a dry run), status = int(rgc.SafetyStatus) of the command, body_s = this period's body [s]).
+    Per robot period (ur_rtde's ``initPeriod`` / ``waitPeriod``): read the sample; push it to the
+    queue when it is fresh; execute the newest command the tick queued (speedL / speedJ / speedStop,
+    ``URRobot.write_command``; zeros in a dry run); kick the RTDE watchdog. It decides nothing about
+    the motion: the command is the C++ tick's, after its safety layer and last check. It stops the arm
+    (speedStop) and no longer executes commands when the loop asks (``QueueRobot.stop()``), when no
+    command has come for ``max_silent_periods`` periods once commands have begun (the tick's thread
+    hung; before its first command the arm is at rest after the F/T zeroing), when ur_rtde refuses
+    a command or raises; it then ends, so the tick sees a stale stream and latches StaleSensor too.
+    If this thread itself stops, nobody kicks the RTDE watchdog and the robot stops the arm.
     """
-    cfg = robot.config
-    period = robot.period_s
-    events: list[dict] = []
-    body = np.zeros(max_periods)
-    work = np.zeros(max_periods)
-    state = URState()
-    limits = safety_params(cfg.safety, override_safety_limits)
-    layer = rgc.SafetyLayer(limits, override_safety_limits=override_safety_limits)
-    # The last check in C++ before ur_rtde sees a command (the same one RealtimeLoop applies).
-    guard = rgc.CommandGuard(limits, override_safety_limits=override_safety_limits)
-    GUARD_OK = rgc.GuardFault.None_
-    raw = rgc.RobotState(6)
-    PROTECTIVE = rgc.SafetyStatus.ProtectiveStop
-    HOLDING = rgc.SafetyStatus.Holding
-    force_filter = ForceFilter(cfg.force_deadband, cfg.force_smoothing_tau_s)
-    requested = np.zeros(6)
-    sent = np.zeros(6)
-    k = 0
-    overruns = 0
-    consecutive = 0
-    t_first = t_last = None
-    reason = "completed"
-    error: BaseException | None = None
-    gc_was_enabled = gc.isenabled()
-    perf = time.perf_counter
-    try:
-        with _SigtermToStop() as sigterm, _RealtimePriority(cfg.rt_priority) as rt:
-            gc.disable()
-            if cfg.rt_priority:
-                events.append({"type": "phase", "name": "rt_priority", "priority": cfg.rt_priority,
-                               "granted": rt.granted})
-            robot.prepare()
-            events.append({"type": "phase", "name": "watchdog", "watchdog_hz": cfg.watchdog_hz})
-            if cfg.zero_ft if zero is None else zero:
-                info = zero_ft_sensor(robot, lambda: sigterm.requested)
-                events.append({"type": "phase", "name": "ft_zeroed", **info})
-            robot.read_sample(state)
-            q0 = quat_from_rotvec(state.pose[3:])
-            events.append({"type": "phase", "name": "start", "t": state.t, "dry_run": robot.dry_run,
-                           "rate_hz": robot.rate_hz, "pose": [float(v) for v in state.pose]})
-            control = robot.control
-            dt = period
-            while k < max_periods:
-                if sigterm.requested:
-                    raise TrialStop("sigterm", {"type": "phase", "name": "sigterm"})
-                t_start = control.initPeriod()
-                b0 = perf()
-                robot.read_sample(state)
-                if state.safety_mode not in SAFETY_MODES_RUN:
-                    name = SAFETY_MODES.get(state.safety_mode, str(state.safety_mode))
-                    raise TrialStop("fault", {"type": "fault", "source": "robot", "fault": name,
-                                              "safety_mode": state.safety_mode, "t": state.t,
-                                              "message": f"robot entered {name}; trial stopped, not resumed"})
-                if t_first is None:
-                    t_first = state.t
-                elif state.t > t_last:
-                    dt = state.t - t_last
-                t_last = state.t
-                status_in, filtered = layer.filter_input(to_robot_state(state, raw))
-                if status_in == PROTECTIVE:
-                    raise TrialStop("fault", _layer_fault(layer))
-                state.wrench_base[:] = filtered.wrench_base  # held / clamped
-                if status_in == HOLDING:
-                    state.T_base_tool0[:] = filtered.T_base_tool0
-                    state.tcp_twist[:] = filtered.tcp_twist
-                state.wrench_base[:3] = force_filter(state.wrench_base[:3], dt)
-                twist = tick(k, state, dt)
-                if twist is None:
-                    break
-                requested[:] = twist
-                if cfg.orientation_gain > 0.0:
-                    wx, wy, wz = orientation_hold(q0, state.pose[3:].tolist(), cfg.orientation_gain)
-                    requested[3] += wx
-                    requested[4] += wy
-                    requested[5] += wz
-                status, command = layer.filter_command(filtered, requested[:3], dt, requested[3:])
-                if status == PROTECTIVE:
-                    raise TrialStop("fault", _layer_fault(layer))
-                verdict, command = guard.check(command, dt)
-                if verdict != GUARD_OK:
-                    robot.write_command(command)  # the guard's Stop, never the refused command
-                    raise TrialStop("fault", {"type": "fault", "source": "guard", "fault": "CommandRejected",
-                                              "reason": verdict.name, "t": state.t,
-                                              "message": f"command refused by the last check ({verdict.name}); "
-                                              "trial stopped"})
-                sent[:] = command.twist_base
-                status = int(status)
-                if not robot.write_command(command):
-                    raise TrialStop("fault", {"type": "fault", "source": "ur_rtde", "fault": "speedL_refused",
-                                              "t": state.t, "message": "speedL was refused (control script "
-                                              "not running or robot not in normal mode); trial stopped"})
-                control.kickWatchdog()
-                b = perf() - b0
-                body[k] = b
-                if on_period is not None:
-                    on_period(k, state, requested, sent, status, b)
-                w = perf() - b0
-                work[k] = w
-                if w > period:
-                    overruns += 1
-                    consecutive += 1
-                    if consecutive >= cfg.max_consecutive_overruns:
-                        raise TrialStop("fault", {"type": "fault", "source": "loop", "fault": "overrun",
-                                                  "t": state.t, "value": consecutive,
-                                                  "message": f"{consecutive} periods in a row over "
-                                                  f"{period * 1e3:.1f} ms; trial stopped"})
-                else:
-                    consecutive = 0
-                k += 1
-                control.waitPeriod(t_start)
-    except TrialStop as stop:
-        reason = stop.reason
-        if stop.event is not None:
-            events.append(stop.event)
-    except KeyboardInterrupt as exc:
-        reason, error = "interrupted", exc
-        events.append({"type": "phase", "name": "interrupted"})
-    except BaseException as exc:  # noqa: BLE001 - recorded, the arm stopped, then re-raised by the caller
-        reason, error = "exception", exc
-        events.append({"type": "fault", "source": "exception", "fault": type(exc).__name__,
-                       "message": str(exc), "t": t_last})
-    finally:
-        robot.close()
-        if gc_was_enabled:
-            gc.enable()
-    events.append({"type": "phase", "name": "stopped", "reason": reason, "periods": k})
-    duration = (t_last - t_first) if t_first is not None and t_last is not None else 0.0
-    return LoopResult(reason=reason, periods=k, duration_s=duration, body_s=body[:k], work_s=work[:k], overruns=overruns,
-                      events=events, error=error)
+
+    def __init__(self, robot: URRobot, queue: "rgc.QueueRobot", max_silent_periods: int = 10) -> None:
+        self.robot = robot
+        self.queue = queue
+        self.max_silent_periods = int(max_silent_periods)
+        self.events: list[dict] = []  # fault events (read after join)
+        self.error: BaseException | None = None
+        self.periods = 0
+        self.commands = 0
+        self.safety_mode = 1  # UR safety mode of the latest sample (NORMAL until read)
+        self.rt_granted = False
+        self._halt = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._run, name="rgc-ur_rtde-io", daemon=True)
+        self._thread.start()
+
+    def halt(self) -> None:
+        """End the thread (after stopping the arm) and wait for it."""
+        self._halt.set()
+        if self._thread is not None:
+            self._thread.join()
+            self._thread = None
+
+    def _fault(self, fault: str, message: str, t: float | None) -> None:
+        self.events.append({"type": "fault", "source": "ur_rtde", "fault": fault, "t": t, "message": message})
+
+    def _run(self) -> None:
+        robot, q = self.robot, self.queue
+        c = robot.control
+        state = URState()
+        raw = rgc.RobotState(6)
+        stop = rgc.RobotCommand.stop(robot.config.stop_acceleration)
+        last_sequence = -1
+        silent = 0
+        with _RealtimePriority(robot.config.rt_priority) as rt:
+            self.rt_granted = rt.granted
+            try:
+                while not self._halt.is_set():
+                    t0 = c.initPeriod()
+                    robot.read_sample(state)
+                    self.safety_mode = state.safety_mode
+                    if state.sequence != last_sequence:
+                        last_sequence = state.sequence
+                        q.push_state(to_robot_state(state, raw))
+                    if q.stop_requested:
+                        robot.write_command(stop)
+                        c.kickWatchdog()
+                        break
+                    cmd = q.pop_command()
+                    if cmd is None:
+                        silent += self.commands > 0  # counted from the tick's first command on
+                        if silent > self.max_silent_periods:
+                            robot.write_command(stop)
+                            self._fault("tick_silent", f"no command from the C++ tick for {silent} periods; "
+                                        "arm stopped", state.t)
+                            break
+                    else:
+                        silent = 0
+                        self.commands += 1
+                        if not robot.write_command(cmd):
+                            robot.write_command(stop)
+                            self._fault("speedL_refused", "speedL was refused (control script not running or "
+                                        "robot not in normal mode); trial stopped", state.t)
+                            break
+                    c.kickWatchdog()
+                    self.periods += 1
+                    c.waitPeriod(t0)
+            except BaseException as exc:  # noqa: BLE001 - recorded; the arm is stopped
+                self.error = exc
+                self._fault(type(exc).__name__, f"ur_rtde: {exc}", state.t)
+                try:
+                    robot.write_command(stop)
+                except BaseException:  # noqa: BLE001
+                    pass

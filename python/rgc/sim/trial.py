@@ -72,7 +72,8 @@ SIM_DEFAULTS: dict[str, Any] = {
     "hand_tracker": {},                # rgc.HandTrackerParams fields: rate_hz, latency_s, noise_m, velocity_tau_s
 }
 TRIAL_DEFAULTS: dict[str, Any] = {
-    "repetitions": 2, "time_limit_s": 45.0, "telemetry_decimation": 5,
+    # time_limit_s: the one default of simulated and real trials (rgc::kDefaultTimeLimit_s, rgc/session.hpp)
+    "repetitions": 2, "time_limit_s": float(_core.GuidanceSessionParams().time_limit_s), "telemetry_decimation": 5,
     # full: every control tick in the trial folder; decimated: every telemetry_decimation-th;
     # none: no telemetry file (metrics still computed, from decimated rows, into trial.json)
     "telemetry": "decimated",
