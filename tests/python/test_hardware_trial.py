@@ -256,7 +256,9 @@ def test_hardware_trial_speaks_like_the_simulation(tmp_path):
     for u in utterances:
         assert u["engine"] == "offline"
         assert u["duration"] > 0 and u["words"] == len(u["text"].split())
-        during = tel[(tel.t >= u["onset"] + 0.01) & (tel.t < u["onset"] + u["duration"] - 0.01)]
+        # the decision is taken on the snapshot of the tick at `onset`; the utterance reaches the loop
+        # when the Python side has reacted (its 5 ms poll, more on a loaded machine): 50 ms allowed
+        during = tel[(tel.t >= u["onset"] + 0.05) & (tel.t < u["onset"] + u["duration"] - 0.01)]
         assert len(during) and during["speaking"].astype(bool).all()
         after = tel[(tel.t >= u["onset"] + u["duration"] + 0.01) & (tel.t < u["onset"] + u["duration"] + 0.05)]
         assert not after["speaking"].astype(bool).any() or any(
