@@ -146,3 +146,106 @@ class FakeUR:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+class RgcProgramControl:
+    """What the ur_rtde backend calls on ``rtde_control.RTDEControlInterface``, executed through
+    rgc's own control program (a ``rgc.UrRtdeRobot`` connection with control) on the fake.
+
+    The fake is not a URScript interpreter and cannot run ur_rtde's control script, so against the
+    fake the ur_rtde backend (URRobot + its I/O thread UrRtdeIO + rgc.QueueRobot) runs with ur_rtde's
+    real ``RTDEReceiveInterface`` and ``DashboardClient`` and this stand-in for the control
+    interface. Not covered that way: ur_rtde's RTDEControlInterface itself (its script upload,
+    its register protocol, its watchdog), setPayload (accepted, not executed). As with ur_rtde, no
+    watchdog acts before setWatchdog(): rgc's program (whose 16 ms watchdog is always on) is started
+    there, and from then on only the caller's kicks keep it running. Pacing as ur_rtde's:
+    waitPeriod returns one period after the matching initPeriod.
+    """
+
+    def __init__(self, hostname: str, frequency: float = 500.0, rt_priority: int = 0) -> None:
+        import rgc
+
+        self._rgc = rgc
+        c = rgc.UrRtdeConfig()
+        c.host = hostname
+        c.frequency_hz = float(frequency)
+        c.read_wait_s = 0.0  # initPeriod only drains what has arrived
+        self.robot = rgc.UrRtdeRobot(c)
+        self.period = 1.0 / float(frequency)
+        self._t0 = time.perf_counter()
+        self._last = rgc.RobotCommand.stop(2.5)
+        self.connected = True
+
+    def _program(self):
+        if not self.robot.connected:
+            self.robot.connect(True)
+        return self.robot
+
+    def initPeriod(self):
+        import datetime
+
+        self._program().read_state()  # drain this connection's packages (raises if the program ended)
+        return datetime.timedelta(seconds=time.perf_counter() - self._t0)
+
+    def waitPeriod(self, t_cycle_start) -> None:
+        deadline = self._t0 + t_cycle_start.total_seconds() + self.period
+        left = deadline - time.perf_counter()
+        if left > 0:
+            time.sleep(left)
+
+    def getTCPOffset(self):
+        return [0.0] * 6
+
+    def setPayload(self, mass, cog) -> bool:
+        return True
+
+    def setWatchdog(self, min_frequency: float = 10.0) -> bool:
+        self._program()  # the program starts: from now on the host's kicks keep it running
+        return True
+
+    def kickWatchdog(self) -> bool:
+        self._program().write_command(self._last)  # a new counter value: the program's watchdog kick
+        return True
+
+    def zeroFtSensor(self) -> bool:
+        self._program().zero_ft_sensor()
+        return True
+
+    def speedL(self, xd, acceleration: float = 0.25, time_s: float = 0.0) -> bool:
+        import numpy as np
+
+        self._last = self._rgc.RobotCommand.speed_l(np.asarray(xd, dtype=float), float(acceleration))
+        self._program().write_command(self._last)
+        return self.robot.program_running
+
+    def speedJ(self, qd, acceleration: float = 0.5, time_s: float = 0.0) -> bool:
+        import numpy as np
+
+        self._last = self._rgc.RobotCommand.speed_j(np.asarray(qd, dtype=float), float(acceleration))
+        self._program().write_command(self._last)
+        return self.robot.program_running
+
+    def speedStop(self, a: float = 10.0) -> bool:
+        self._last = self._rgc.RobotCommand.stop(float(a))
+        if self.robot.connected:
+            self.robot.write_command(self._last)
+        return True
+
+    def stopScript(self) -> None:
+        self.robot.close()
+
+    def disconnect(self) -> None:
+        self.robot.close()
+        self.connected = False
+
+
+def ur_rtde_factories() -> dict:
+    """The ur_rtde backend's factories against the fake: ur_rtde's own receive interface and
+    dashboard client, rgc's program for control (RgcProgramControl). Skips without ur_rtde."""
+    import pytest
+
+    pytest.importorskip("rtde_receive")
+    from rgc.robots.ur import real_dashboard_factory, real_receive_factory
+
+    return {"control_factory": RgcProgramControl, "receive_factory": real_receive_factory,
+            "dashboard_factory": real_dashboard_factory}
