@@ -23,7 +23,6 @@ import json
 import os
 import queue
 import threading
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
@@ -74,9 +73,9 @@ def _jsonable(value: Any) -> Any:
 class TrialWriter:
     """Appends telemetry chunks and events to a trial folder from a background thread.
 
-    ``append(columns)`` and ``event(obj)`` only enqueue; the writer thread turns queued chunks into
-    one record batch and writes and flushes both files every ``flush_interval_s``, and on
-    ``close()``. Use as a context manager.
+    ``append(columns)``, ``append_rows(names, rows)`` and ``event(obj)`` only enqueue; the writer
+    thread wakes every ``flush_interval_s`` (and on ``close()``), turns the queued chunks into one
+    record batch and writes and flushes both files. Use as a context manager.
     """
 
     def __init__(self, folder: str | os.PathLike, flush_interval_s: float = 0.5, telemetry: bool = True) -> None:
@@ -87,6 +86,7 @@ class TrialWriter:
         self.flush_interval_s = flush_interval_s
         self.telemetry = bool(telemetry)  # False: events only (the study's telemetry = "none")
         self._queue: queue.Queue = queue.Queue()
+        self._wake = threading.Event()  # set by close(): the writer thread flushes and stops
         self._telemetry = open(self.folder / TELEMETRY_FILE, "wb") if self.telemetry else None
         self._events = open(self.folder / EVENTS_FILE, "w", encoding="utf-8")
         self._writer: ipc.RecordBatchStreamWriter | None = None
@@ -106,6 +106,18 @@ class TrialWriter:
         if self.telemetry:
             self._queue.put(("rows", {k: np.asarray(v).copy() for k, v in columns.items()}))
 
+    def append_rows(self, names, rows: np.ndarray) -> None:
+        """Queue a chunk of telemetry rows given as one 2-D array (rows x len(names), the form
+        ``SimulationSession.advance`` returns): one copy per chunk, split into columns by the
+        writer thread. The same file as :meth:`append` of the columns (a study trial queued ~90
+        column copies per 0.1 s chunk: 0.1 s of its 0.45 s wall time, measured with cProfile)."""
+        self._check()
+        rows = np.asarray(rows)
+        if rows.ndim != 2 or rows.shape[1] != len(names):
+            raise ValueError(f"append_rows: expected rows x {len(names)} values, got shape {rows.shape}")
+        if self.telemetry:
+            self._queue.put(("matrix", (tuple(names), rows.copy())))
+
     def event(self, obj: Mapping[str, Any]) -> None:
         """Queue one event (a JSON-serialisable mapping with a ``type``)."""
         self._check()
@@ -118,6 +130,7 @@ class TrialWriter:
             return
         self._closed = True
         self._queue.put(("close", None))
+        self._wake.set()
         self._thread.join()
         if self._error is not None:
             raise self._error
@@ -138,25 +151,21 @@ class TrialWriter:
 
     # -- writer thread ---------------------------------------------------------------------
     def _run(self) -> None:
-        pending_rows: list[dict[str, np.ndarray]] = []
-        pending_events: list[dict] = []
-        next_flush = time.monotonic() + self.flush_interval_s
+        # The thread sleeps between flushes and then takes everything queued: a producer's put does
+        # not wake it (before, each of a study trial's ~400 chunk puts woke this thread and handed
+        # it the GIL: 65 ms of a 0.33 s trial, measured with cProfile). close() wakes it at once.
         try:
             while True:
-                timeout = max(0.0, next_flush - time.monotonic())
-                try:
-                    kind, item = self._queue.get(timeout=timeout)
-                except queue.Empty:
-                    kind, item = "tick", None
-                if kind == "rows":
-                    pending_rows.append(item)
-                elif kind == "event":
-                    pending_events.append(item)
-                if kind in ("tick", "close") or time.monotonic() >= next_flush:
-                    self._flush(pending_rows, pending_events)
-                    pending_rows, pending_events = [], []
-                    next_flush = time.monotonic() + self.flush_interval_s
-                if kind == "close":
+                self._wake.wait(self.flush_interval_s)
+                items = []
+                while True:
+                    try:
+                        items.append(self._queue.get_nowait())
+                    except queue.Empty:
+                        break
+                self._flush([it for kind, it in items if kind in ("rows", "matrix")],
+                            [it for kind, it in items if kind == "event"])
+                if any(kind == "close" for kind, _ in items):
                     break
         except BaseException as exc:  # surfaced to the producer on its next call / close()
             self._error = exc
@@ -167,9 +176,31 @@ class TrialWriter:
                 self._telemetry.close()
             self._events.close()
 
-    def _flush(self, rows: list[dict[str, np.ndarray]], events: list[dict]) -> None:
+    @staticmethod
+    def _columns(rows: list) -> dict[str, np.ndarray]:
+        """Queued chunks (column dicts, or (names, 2-D array) from append_rows) as one dict of
+        columns; consecutive 2-D chunks are concatenated once and then split."""
+        parts: list[dict[str, np.ndarray]] = []
+        i = 0
+        while i < len(rows):
+            if isinstance(rows[i], dict):
+                parts.append(rows[i])
+                i += 1
+                continue
+            names = rows[i][0]
+            j = i
+            while j < len(rows) and not isinstance(rows[j], dict) and rows[j][0] == names:
+                j += 1
+            block = np.concatenate([r[1] for r in rows[i:j]]) if j - i > 1 else rows[i][1]
+            parts.append({n: np.ascontiguousarray(block[:, k]) for k, n in enumerate(names)})
+            i = j
+        if len(parts) == 1:
+            return {k: typed_column(k, v) for k, v in parts[0].items()}
+        return {k: typed_column(k, np.concatenate([p[k] for p in parts])) for k in parts[0]}
+
+    def _flush(self, rows: list, events: list[dict]) -> None:
         if rows:
-            merged = {k: typed_column(k, np.concatenate([r[k] for r in rows])) for k in rows[0]}
+            merged = self._columns(rows)
             batch = pa.RecordBatch.from_pydict(merged)
             if self._writer is None:
                 self._schema = batch.schema

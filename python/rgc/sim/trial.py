@@ -450,7 +450,7 @@ def run_trial(condition: str, P: float, V: float, seed: int = 0, out: str | os.P
             if len(rows):
                 chunks.append(rows)
                 if writer is not None:
-                    writer.append({n: rows[:, i] for i, n in enumerate(names)})
+                    writer.append_rows(names, rows)
             t = session.t
             o = session.output
             if o.repetition != last_rep or o.outward != last_outward:
