@@ -59,8 +59,10 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "verbal_only_P": 1,            # P held by verbal_only (it varies only V)
         "physical_only_V": 1,          # V held by physical_only (it varies only P)
         "repetitions": 2,              # repetitions of the exercise that complete a trial
-        "time_limit_s": 45.0,          # [s] a trial not done by then is recorded as not completed
-                                       #     (the slowest tempo of the population needs ~30 s)
+        "time_limit_s": float(rgc.GuidanceSessionParams().time_limit_s),
+                                       # [s] a trial not done by then is recorded as not completed: the
+                                       #     one default of simulated and robot trials (rgc/session.hpp
+                                       #     kDefaultTimeLimit_s; docs/study.md says why its value)
         "jobs": 0,                     # worker processes; 0 = one per CPU core
         "ablations": ["oracle", "fixed"],
         "fixed_P_hat": 0.5,            # the belief held by the adaptive_fixed ablation
