@@ -51,6 +51,14 @@ def test_bench_rt_runs_and_reports(capsys):
         assert isinstance(r["sched_fifo"], bool)
         assert r["sched_fifo"] == ("SCHED_FIFO" not in r["grant_detail"])
         assert not r["safety_stopped"]  # the benchmark tick is a sane guidance tick
+        # the histogram: every tick in one fine bin and one printed bin; the nearest-rank median of
+        # the fine bins is the reported p50 (upper edge of its bin, capped at the maximum)
+        fine = wl["bins"]
+        assert sum(c for _, _, c in fine) == r["ticks"] == sum(h["count"] for h in wl["histogram_us"])
+        cum = np.cumsum([c for _, _, c in fine])
+        k = int(np.searchsorted(cum, int(np.ceil(0.5 * r["ticks"]))))
+        assert min(fine[k][1], wl["max_us"]) == pytest.approx(wl["p50_us"])
+        assert all(lo < hi for lo, hi, _ in fine)
     assert bench_main(["rt", "--seconds", "0.1", "--rates", "250"]) == 0
     assert "RT loop 250 Hz" in capsys.readouterr().out
 

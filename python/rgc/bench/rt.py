@@ -36,6 +36,24 @@ def _kernel() -> dict:
             "cpus": os.cpu_count()}
 
 
+#: Edges [us] of the wake-up latency histogram printed (and in the JSON as histogram_us); the loop's
+#: own histogram has 1 us bins up to 1 ms and 64 per octave beyond (its bins: wake_latency.bins).
+HISTOGRAM_EDGES_US = (0, 5, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000, 10000, float("inf"))
+
+
+def coarse_histogram(bins, edges=HISTOGRAM_EDGES_US) -> list[dict]:
+    """The loop's fine bins [(lower_us, upper_us, count)] summed into [edges[i], edges[i+1]) by
+    each fine bin's lower edge (fine bins never straddle these edges: they are whole microseconds
+    below 1 ms and at most 1.6 % wide above)."""
+    out = [{"from_us": edges[i], "to_us": edges[i + 1], "count": 0} for i in range(len(edges) - 1)]
+    for lower, _upper, count in bins:
+        for h in out:
+            if h["from_us"] <= lower < h["to_us"]:
+                h["count"] += int(count)
+                break
+    return out
+
+
 def run(args) -> dict:
     if not args.seconds > 0:
         raise rgc.InvalidArgument(f"--seconds must be > 0, got {args.seconds}")
@@ -43,8 +61,10 @@ def run(args) -> dict:
     model = rgc.RobotModel.ur5e()
     runs = []
     for rate in args.rates:
-        runs.append(rgc._core._bench_rt(model, float(rate), float(args.seconds), policy, args.priority, args.cpu,
-                                        not args.no_mlock))
+        r = rgc._core._bench_rt(model, float(rate), float(args.seconds), policy, args.priority, args.cpu,
+                                not args.no_mlock)
+        r["wake_latency"]["histogram_us"] = coarse_histogram(r["wake_latency"].get("bins", []))
+        runs.append(r)
     return {"seconds_per_rate": args.seconds, "policy": args.policy, "kernel": _kernel(), "runs": runs,
             "task": "SimulatedUR5 step + SafetyLayer in/out + PD + exact admittance (Eq. 2) + orientation hold"}
 
@@ -68,6 +88,11 @@ def format(result: dict) -> str:
         ]
         if r["grant_detail"]:
             rows.append(("refused", r["grant_detail"]))
+        n = max(1, r["ticks"])
+        for h in wl.get("histogram_us", []):
+            if h["count"]:
+                to = "inf" if h["to_us"] == float("inf") else f"{h['to_us']:g}"
+                rows.append((f"  wake-up {h['from_us']:g}-{to} us", f"{h['count']:7d}  {100.0 * h['count'] / n:7.3f} %"))
         blocks.append(format_table(f"RT loop {r['rate_hz']:.0f} Hz for {result['seconds_per_rate']:g} s "
                                    f"(kernel {k['release']}, PREEMPT_RT {'yes' if k['preempt_rt'] else 'no'})", rows))
     blocks.append(f"task: {result['task']}")

@@ -32,7 +32,8 @@ import numpy as np
 
 import rgc
 
-from .ur import (SAFETY_MODES, HardwareError, TrialStop, URConfig, URRobot, UrRtdeIO, _SigtermToStop, safety_params,
+from .ur import (SAFETY_MODES, HardwareError, TrialStop, URConfig, URRobot, UrRtdeIO, _RealtimePriority, _SigtermToStop,
+                 safety_params,
                  zero_ft_sensor, zero_ft_sensor_rtde)
 
 #: Conditions a real trial can run through this path, and the controller mode of each. The
@@ -304,8 +305,11 @@ def run_session(backend, params, trajectory, session_params, loop_params, *, dec
     gc.collect()
     gc.disable()
     try:
-        info = backend.arm(zero, should_stop)
-        loop.start()
+        # the zeroing kicks the robot's watchdog from this thread: at the loop's priority (an ordinary
+        # thread descheduled for 16-20 ms on a loaded machine let the watchdog end the program, measured)
+        with _RealtimePriority(backend.cfg.rt_priority):
+            info = backend.arm(zero, should_stop)
+            loop.start()
         if info is not None:
             e = {"type": "phase", "name": "ft_zeroed", **info}
             events.append(e)
