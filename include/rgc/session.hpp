@@ -25,7 +25,11 @@ namespace rgc {
 
 /// [s] The time limit of a trial, simulated or on the robot, declared once: a trial not completed by
 /// then ends with phase TimeLimit (Python: rgc.sim.trial.TRIAL_DEFAULTS["time_limit_s"] reads it).
-inline constexpr double kDefaultTimeLimit_s = 45.0;
+/// 120 s: the paper's human trials lasted about one to two minutes (issue 11), so a shorter limit
+/// would end trials a person of the paper's study still finished; a trial that stops moving is ended
+/// earlier by the stall detector (docs/study.md, "The time limit"). Was 45 s, chosen for the memory
+/// learner's slowest tempo (~30 s).
+inline constexpr double kDefaultTimeLimit_s = 120.0;
 
 /// Parameters of the guidance tick besides the controller's.
 struct GuidanceSessionParams {

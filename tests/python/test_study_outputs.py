@@ -244,7 +244,7 @@ def test_resume_may_add_participants_and_trials_and_names_any_other_difference(t
     with pytest.raises(rgc.ConfigError) as err:
         run(participants=3, trials_per_cell=2, seed=5, time_limit_s=10.0)
     msg = str(err.value)
-    assert "study.seed = 0 there, 5 now" in msg and "study.time_limit_s = 45.0 there, 10.0 now" in msg
+    assert "study.seed = 0 there, 5 now" in msg and "study.time_limit_s = 120.0 there, 10.0 now" in msg
     assert "participants" not in msg.split(":", 1)[1].split("Only")[0]
     with pytest.raises(rgc.ConfigError, match="study.participants = 3 there, 2 now"):
         run(participants=2, trials_per_cell=2)  # fewer: the study would not be the one on disk
