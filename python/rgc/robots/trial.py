@@ -266,6 +266,9 @@ def run_session(backend, params, trajectory, session_params, loop_params, *, dec
                            "monotonic")
     names = list(loop.columns)
     i_rep, i_out, i_t = names.index("repetition"), names.index("outward"), names.index("t")
+    from rgc.sim.telemetry import BOOL_COLUMNS
+
+    flags = [i for i, n in enumerate(names) if n in BOOL_COLUMNS]
     pending: list[np.ndarray] = []
     events: list[dict] = []
     last = {"rep": 0, "outward": True}
@@ -287,8 +290,10 @@ def run_session(backend, params, trajectory, session_params, loop_params, *, dec
                 events.append(e)
                 writer.event(e)
                 last["rep"], last["outward"] = rep, outward
+        # a flag the robot cannot know (NaN, e.g. learner_saturated) is stored as false
+        rows[:, flags] = np.nan_to_num(rows[:, flags], nan=0.0)
         if live:
-            writer.append(_columns(names, rows))
+            writer.append_rows(names, rows)  # one 2-D chunk: the writer thread splits it into columns
         else:
             pending.append(rows)
 
@@ -389,7 +394,7 @@ def run_session(backend, params, trajectory, session_params, loop_params, *, dec
     events.append({"type": "phase", "t": session.t, "phase": phase_name})
     if not live:
         for rows in pending:
-            writer.append(_columns(names, rows))
+            writer.append_rows(names, rows)
     result = LoopResult(reason=reason, periods=int(stats["ticks"]), duration_s=float(session.t),
                         overruns=int(stats["overruns"]), statistics=dict(stats), events=events, error=error)
     result.statistics["rows"] = rows_total
