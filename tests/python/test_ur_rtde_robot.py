@@ -311,3 +311,38 @@ def test_rtde_config_follows_the_hardware_config():
     assert c.read_wait_s < 1.0 / 125.0 and c.connect_timeout_s == cfg.connect_timeout_s
     with pytest.raises(rgc.ConfigError, match="backend"):
         URConfig(host="127.0.0.9", backend="rtdee").validate()
+
+
+def test_dry_run_sends_zero_velocity_and_the_program_zeroes_the_sensor(tmp_path):
+    # dry_run: SpeedL goes out with zeros (the arm stays where it is); kind 3 makes the program zero
+    # the F/T sensor: the fake's reading of the applied wrench becomes ~0 (its noise remains)
+    x0 = np.array([0.40, -0.10, 0.30])
+    with FakeUR(tmp_path, "--wrench=4,-3,2") as fake:
+        c = config(fake.host)
+        c.dry_run = True
+        robot = rgc.UrRtdeRobot(c)
+        robot.connect(True)
+        def mean_force(n=50):  # reading while kicking the program's watchdog (Stop each period)
+            out = []
+            for _ in range(n):
+                out.append(np.asarray(robot.read_state().wrench_base[:3]))
+                robot.stop()
+            return np.mean(out, axis=0)
+
+        try:
+            before = mean_force()
+            for _ in range(3):
+                robot.read_state()
+                robot.zero_ft_sensor()
+            after = mean_force()
+            for _ in range(250):
+                robot.read_state()
+                robot.write_command(rgc.RobotCommand.speed_l(np.array([0.05, 0, 0, 0, 0, 0]), 0.5))
+            x = np.asarray(robot.read_state().tcp_position)
+        finally:
+            robot.close()
+        zeroed = fake.wait_for("ft_zeroed")
+    np.testing.assert_allclose(before, [4, -3, 2], atol=0.6)  # 1 N noise, 50 samples
+    assert np.abs(after).max() < 3.5  # the offset is one noisy sample: within 3.5 sd of zero
+    assert np.abs(np.asarray(zeroed["offset"][:3]) - [4, -3, 2]).max() < 5.0
+    np.testing.assert_allclose(x, x0, atol=1e-6)  # nothing moved in the dry run
