@@ -171,3 +171,36 @@ def test_watchdog_stops_the_fakes_arm_within_20ms_when_the_trial_is_killed(tmp_p
     assert stop["watchdog_s"] < silence <= 0.020 + 1e-9, stop
     print(f"killed mid-trial: stopl {silence * 1e3:.1f} ms after the last kick on the fake's clock "
           f"(wall {stop['wall_silence_s'] * 1e3:.1f} ms), at rest {rest['since_stop_s'] * 1e3:.0f} ms later")
+
+
+def test_supervisor_stops_the_fakes_arm_when_the_python_side_hangs(tmp_path, monkeypatch):
+    """The Python side of a robot trial hangs (here: a speech decision that takes 0.6 s) while the
+    arm moves: the C++ loop's supervisor misses the heartbeat, stops the arm and ends the trial;
+    the fake's arm comes to rest under the program (on its clock)."""
+    import rgc.robots.speech as speech
+    from rgc.robots.trial import hardware_trial_function
+    from rgc.robots.ur import URConfig
+
+    calls = []
+    real = speech.HardwareSpeech.decide
+
+    def hang(self, snap):
+        calls.append(snap["t"])
+        if len(calls) == 8:  # 0.7 s into the trial, the arm moving
+            time.sleep(0.6)
+        return real(self, snap)
+
+    monkeypatch.setattr(speech.HardwareSpeech, "decide", hang)
+    start = rgc.RobotModel.ur5e().fk(np.array(Q0))[:3, 3]
+    with FakeUR(tmp_path, "--tcp-position=" + ",".join(map(str, start)), "--wrench=-6,3,0") as fake:
+        cfg = URConfig(host=fake.host, zero_ft=False, rt_priority=70, mute=True)
+        result = hardware_trial_function(cfg)("baseline", 1, 1, out=str(tmp_path / "h"), config={
+            "trial": {"time_limit_s": 10.0}, "sim": {"speech_engine": "offline"}})
+        faults = [e for e in result.events if e["type"] == "fault"]
+        assert faults and faults[0]["source"] == "supervisor" and faults[0]["fault"] == "heartbeat_lost", faults
+        assert result.loop.statistics["stop_reason"] == rgc.StopReason.HeartbeatLost
+        assert result.duration < 2.0  # ended by the supervisor, not the time limit
+        moving = [s for s in fake.events("sample") if s["program"] and np.linalg.norm(s["xd"]) > 0.005]
+        assert moving, "the arm never moved"
+        rest = fake.wait_for("at_rest", where=lambda e: e["t"] > moving[0]["t"])
+    assert rest["since_stop_s"] < 0.5
