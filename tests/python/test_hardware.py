@@ -194,13 +194,6 @@ def test_the_force_the_tick_used_is_the_controllers_filter(tmp_path):
 # ------------------------------------------------------------------------------------------------
 
 
-def assert_stopped_after_last_speedl(double: URRTDEDouble):
-    names = control_names(double)
-    assert names[-3:] == ["speedStop", "stopScript", "disconnect"]
-    last_speedl = max(i for i, m in enumerate(names) if m == "speedL") if "speedL" in names else -1
-    assert last_speedl < names.index("speedStop")
-
-
 SIGTERM_SCRIPT = textwrap.dedent("""
     import json, sys
     import rgc

@@ -498,7 +498,7 @@ def hardware_trial_function(cfg: URConfig, *, dry_run: bool = False, control_fac
                                   "compute_p99_us": s["compute_p99_us"], "sched_fifo": s["sched_fifo"],
                                   "rt_priority": cfg.rt_priority, "grant": s["grant_detail"],
                                   "rows_dropped": s["rows_dropped"], "backend": backend.name})
-        except TrialStop as stop:  # SIGTERM while zeroing
+        except TrialStop:  # SIGTERM while zeroing
             raise HardwareError(f"trial stopped by SIGTERM before it started (arm stopped; files in {out})") from None
         finally:
             backend.close()
