@@ -286,9 +286,8 @@ def run_session(backend, params, trajectory, session_params, loop_params, *, dec
         for r in rows[np.r_[True, np.diff(rows[:, i_rep]) != 0] | np.r_[True, np.diff(rows[:, i_out]) != 0]]:
             rep, outward = int(r[i_rep]), bool(r[i_out])
             if rep != last["rep"] or outward != last["outward"]:
-                e = {"type": "phase", "t": float(r[i_t]), "phase": "outward" if outward else "back", "repetition": rep}
-                events.append(e)
-                writer.event(e)
+                writer.event({"type": "phase", "t": float(r[i_t]), "phase": "outward" if outward else "back",
+                              "repetition": rep})  # written now (crash-tolerant), not again at the end
                 last["rep"], last["outward"] = rep, outward
         # a flag the robot cannot know (NaN, e.g. learner_saturated) is stored as false
         rows[:, flags] = np.nan_to_num(rows[:, flags], nan=0.0)
