@@ -124,8 +124,8 @@ def test_the_speech_driver_gets_hand_from_start_on_the_robot(tmp_path, monkeypat
     monkeypatch.setattr(speech.HardwareSpeech, "_decide", spy)
     start = rgc.RobotModel.ur5e().fk(np.array(Q0))[:3, 3]
     with FakeUR(tmp_path, "--tcp-position=" + ",".join(map(str, start)), "--wrench=-6,3,0") as fake:
-        cfg = URConfig(host=fake.host, zero_ft=False, rt_priority=70, mute=True)
-        result = hardware_trial_function(cfg)("baseline", 1, 1, out=str(tmp_path / "b"), config={
+        cfg = URConfig(host=fake.host, zero_ft=False, rt_priority=70, mute=True, **WIDE)  # WIDE: see above
+        result = hardware_trial_function(cfg, override_safety_limits=True)("baseline", 1, 1, out=str(tmp_path / "b"), config={
             "trial": {"time_limit_s": 1.0, "telemetry": "full"}, "sim": {"speech_engine": "offline"}})
     tel = result.telemetry
     x = tel[["x_x", "x_y", "x_z"]].to_numpy()
@@ -141,12 +141,12 @@ def test_watchdog_stops_the_fakes_arm_within_20ms_when_the_trial_is_killed(tmp_p
     program's watchdog commands stopl within 20 ms of the last kick, on the fake's clock."""
     with FakeUR(tmp_path, duration_s=120.0) as fake:
         hw = tmp_path / "hw.toml"
-        hw.write_text("rt_priority = 70\n")
+        hw.write_text("rt_priority = 70\n[safety]\nstale_stop_ticks = 50\n")  # WIDE, see scripted_robot
         study = tmp_path / "study.toml"
         study.write_text("[study]\ntime_limit_s = 60.0\ncalibrate_estimator = false\n")
         proc = subprocess.Popen([sys.executable, "-m", "rgc.cli", "trial", "--config", str(study), "--condition",
                                  "physical_only", "--P", "1", "--V", "1", "--robot", "ur5e", "--robot-ip", fake.host,
-                                 "--hw-config", str(hw), "--out", str(tmp_path / "trial")],
+                                 "--hw-config", str(hw), "--override-safety-limits", "--out", str(tmp_path / "trial")],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=python_env())
         try:
             fake.wait_for("program_start", timeout_s=60)
@@ -193,8 +193,8 @@ def test_supervisor_stops_the_fakes_arm_when_the_python_side_hangs(tmp_path, mon
     monkeypatch.setattr(speech.HardwareSpeech, "decide", hang)
     start = rgc.RobotModel.ur5e().fk(np.array(Q0))[:3, 3]
     with FakeUR(tmp_path, "--tcp-position=" + ",".join(map(str, start)), "--wrench=-6,3,0") as fake:
-        cfg = URConfig(host=fake.host, zero_ft=False, rt_priority=70, mute=True)
-        result = hardware_trial_function(cfg)("baseline", 1, 1, out=str(tmp_path / "h"), config={
+        cfg = URConfig(host=fake.host, zero_ft=False, rt_priority=70, mute=True, **WIDE)  # WIDE: see above
+        result = hardware_trial_function(cfg, override_safety_limits=True)("baseline", 1, 1, out=str(tmp_path / "h"), config={
             "trial": {"time_limit_s": 10.0}, "sim": {"speech_engine": "offline"}})
         faults = [e for e in result.events if e["type"] == "fault"]
         assert faults and faults[0]["source"] == "supervisor" and faults[0]["fault"] == "heartbeat_lost", faults
