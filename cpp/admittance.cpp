@@ -6,6 +6,7 @@
 #include <Eigen/Eigenvalues>
 
 #include "rgc/error.hpp"
+#include "rgc/param_fields.hpp"
 
 namespace rgc {
 
@@ -18,12 +19,7 @@ bool is_symmetric_positive_definite(const Mat3& A) noexcept {
   return llt.matrixL().toDenseMatrix().diagonal().minCoeff() > 0.0;
 }
 
-void AdmittanceParams::validate() const {
-  if (!M.allFinite()) throw ConfigError("admittance.M: not finite");
-  if (!B.allFinite()) throw ConfigError("admittance.B: not finite");
-  if (!is_symmetric_positive_definite(M)) throw ConfigError("admittance.M: not positive definite");
-  if (!is_symmetric_positive_definite(B)) throw ConfigError("admittance.B: not positive definite");
-}
+void AdmittanceParams::validate() const { detail::check_fields(*this); }  // cpp/param_fields.cpp
 
 Admittance::Admittance(const AdmittanceParams& params) : params_(params) {
   params_.validate();

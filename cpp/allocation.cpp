@@ -5,6 +5,7 @@
 #include <string>
 
 #include "rgc/error.hpp"
+#include "rgc/param_fields.hpp"
 
 namespace rgc {
 namespace {
@@ -21,12 +22,8 @@ double affine(const Vec3& k, double P, double V) noexcept { return k[0] + k[1] *
 }  // namespace
 
 void AllocationParams::validate() const {
-  if (!(degenerate_sum >= 0.0) || !std::isfinite(degenerate_sum)) {
-    throw ConfigError("allocation.degenerate_sum: must be finite and >= 0 (got " + std::to_string(degenerate_sum) + ")");
-  }
+  detail::check_fields(*this);  // the table's checks (cpp/param_fields.cpp), then the affine law's
   if (cost_law != CostLaw::Affine) return;
-  if (!c_p_coefficients.allFinite()) throw ConfigError("allocation.c_p_coefficients: not finite");
-  if (!c_v_coefficients.allFinite()) throw ConfigError("allocation.c_v_coefficients: not finite");
   // Sec. 4.8 monotonicity: c_p increases with P_hat or V_hat, c_v increases as V_hat decreases.
   if (c_p_coefficients[1] < 0.0 || c_p_coefficients[2] < 0.0) {
     throw ConfigError("allocation.c_p_coefficients: the P_hat and V_hat coefficients must be >= 0 (c_p must not "

@@ -5,32 +5,11 @@
 #include <string>
 
 #include "rgc/error.hpp"
+#include "rgc/param_fields.hpp"
 #include "spline_local_projector.hpp"
 
 namespace rgc {
 namespace {
-
-void check_gain(const Mat3& K, const char* field) {
-  if (!K.allFinite()) throw ConfigError(std::string("gains.") + field + ": not finite");
-  if (!is_symmetric_positive_definite(K)) throw ConfigError(std::string("gains.") + field + ": not positive definite");
-}
-
-void check_scale(const GainScale& s, const char* mode) {
-  if (!(s.physical > 0.0) || !std::isfinite(s.physical)) {
-    throw ConfigError(std::string("gains.scale.") + mode + ".physical: must be finite and > 0 (got " +
-                      std::to_string(s.physical) + ")");
-  }
-  if (!(s.verbal > 0.0) || !std::isfinite(s.verbal)) {
-    throw ConfigError(std::string("gains.scale.") + mode + ".verbal: must be finite and > 0 (got " +
-                      std::to_string(s.verbal) + ")");
-  }
-}
-
-void check_unit(double v, const char* field) {
-  if (!(v >= 0.0 && v <= 1.0)) {
-    throw ConfigError(std::string(field) + ": must be in [0, 1] (got " + std::to_string(v) + ")");
-  }
-}
 
 bool finite3(const Vec3& v) noexcept { return std::isfinite(v[0]) && std::isfinite(v[1]) && std::isfinite(v[2]); }
 
@@ -49,95 +28,7 @@ const GainScale& GainParams::scale(ControlMode mode) const noexcept {
   }
 }
 
-void GainParams::validate() const {
-  check_gain(K_p, "K_p");
-  check_gain(B_p, "B_p");
-  check_gain(K_v, "K_v");
-  check_gain(B_v, "B_v");
-  check_scale(adaptive, "adaptive");
-  check_scale(baseline, "baseline");
-  check_scale(physical_only, "physical_only");
-  check_scale(verbal_only, "verbal_only");
-}
-
-void RolloutParams::validate() const {
-  if (!(horizon_s > 0.0) || !std::isfinite(horizon_s)) {
-    throw ConfigError("rollout.horizon_s: must be finite and > 0 (got " + std::to_string(horizon_s) + ")");
-  }
-  if (samples < 1) throw ConfigError("rollout.samples: must be >= 1 (got " + std::to_string(samples) + ")");
-  if (samples > 100000) throw ConfigError("rollout.samples: must be <= 100000 (got " + std::to_string(samples) + ")");
-  if (every_k_ticks < 1) {
-    throw ConfigError("rollout.every_k_ticks: must be >= 1 (got " + std::to_string(every_k_ticks) + ")");
-  }
-  if (!(local_window_s > 0.0) || !std::isfinite(local_window_s)) {
-    throw ConfigError("rollout.local_window_s: must be finite and > 0 (got " + std::to_string(local_window_s) + ")");
-  }
-  if (max_newton_iterations < 1) {
-    throw ConfigError("rollout.max_newton_iterations: must be >= 1 (got " + std::to_string(max_newton_iterations) + ")");
-  }
-  if (!(newton_tolerance_s > 0.0) || !std::isfinite(newton_tolerance_s)) {
-    throw ConfigError("rollout.newton_tolerance_s: must be finite and > 0 (got " + std::to_string(newton_tolerance_s) +
-                      ")");
-  }
-}
-
-void BaselineParams::validate() const {
-  if (!(k >= 0.0) || !std::isfinite(k)) {
-    throw ConfigError("baseline.k: must be finite and >= 0 (got " + std::to_string(k) + ")");
-  }
-  check_unit(fixed_A_p, "baseline.fixed_A_p");
-  check_unit(held_P_hat, "baseline.held_P_hat");
-  check_unit(held_V_hat, "baseline.held_V_hat");
-}
-
-void ForceFilterParams::validate() const {
-  if (!(cutoff_hz > 0.0) || !std::isfinite(cutoff_hz)) {
-    throw ConfigError("force_filter.cutoff_hz: must be finite and > 0 (got " + std::to_string(cutoff_hz) + ")");
-  }
-  if (!(ewma_time_constant_s > 0.0) || !std::isfinite(ewma_time_constant_s)) {
-    throw ConfigError("force_filter.ewma_time_constant_s: must be finite and > 0 (got " +
-                      std::to_string(ewma_time_constant_s) + ")");
-  }
-  if (!(deadband_N >= 0.0) || !std::isfinite(deadband_N)) {
-    throw ConfigError("force_filter.deadband_N: must be finite and >= 0 (got " + std::to_string(deadband_N) + ")");
-  }
-}
-
-void ForceLimitParams::validate() const {
-  if (!(limit_N > 0.0) || !std::isfinite(limit_N)) {
-    throw ConfigError("force_limit.limit_N: must be finite and > 0 (got " + std::to_string(limit_N) + ")");
-  }
-  if (!(knee_fraction > 0.0 && knee_fraction < 1.0)) {
-    throw ConfigError("force_limit.knee_fraction: must be in (0, 1) (got " + std::to_string(knee_fraction) + ")");
-  }
-  if (!(give_way_time_s > 0.0) || !std::isfinite(give_way_time_s)) {
-    throw ConfigError("force_limit.give_way_time_s: must be finite and > 0 (got " + std::to_string(give_way_time_s) + ")");
-  }
-  if (!(recover_time_s > 0.0) || !std::isfinite(recover_time_s)) {
-    throw ConfigError("force_limit.recover_time_s: must be finite and > 0 (got " + std::to_string(recover_time_s) + ")");
-  }
-}
-
-void EndParams::validate() const {
-  auto nonneg = [](double v, const char* f) {
-    if (!(v >= 0.0) || !std::isfinite(v)) {
-      throw ConfigError(std::string("ends.") + f + ": must be finite and >= 0 (got " + std::to_string(v) + ")");
-    }
-  };
-  nonneg(still_speed_m_s, "still_speed_m_s");
-  nonneg(dwell_s, "dwell_s");
-  nonneg(lead_max_s, "lead_max_s");
-  check_unit(slow_fraction, "ends.slow_fraction");
-  if (!(lead_rate > 0.0) || !std::isfinite(lead_rate)) {
-    throw ConfigError("ends.lead_rate: must be finite and > 0 (got " + std::to_string(lead_rate) + ")");
-  }
-  if (!(stall_time_s > 0.0) || !std::isfinite(stall_time_s)) {
-    throw ConfigError("ends.stall_time_s: must be finite and > 0 (got " + std::to_string(stall_time_s) + ")");
-  }
-  if (!(stall_progress > 0.0 && stall_progress < 1.0)) {
-    throw ConfigError("ends.stall_progress: must be in (0, 1) (got " + std::to_string(stall_progress) + ")");
-  }
-}
+// The blocks' validate(): cpp/param_fields.cpp (from the parameter tables).
 
 Vec3 smooth_saturation(const Vec3& v, double limit, double knee_fraction) noexcept {
   // Radial: identity up to r0 = knee * limit, then r0 + (limit - r0) tanh((r - r0) / (limit - r0)),
@@ -179,6 +70,7 @@ ControllerParams ControllerParams::prototype_defaults() {
 }
 
 void ControllerParams::validate() const {
+  detail::check_fields(*this);  // mode
   admittance.validate();
   gains.validate();
   allocation.validate();
@@ -194,13 +86,8 @@ void ControllerParams::validate() const {
     if (what.rfind("estimator.", 0) == 0) throw;
     throw ConfigError("estimator." + what);
   }
-  if (passes.repetitions < 1) {
-    throw ConfigError("passes.repetitions: must be >= 1 (got " + std::to_string(passes.repetitions) + ")");
-  }
-  if (!(passes.end_tolerance_s >= 0.0) || !std::isfinite(passes.end_tolerance_s)) {
-    throw ConfigError("passes.end_tolerance_s: must be finite and >= 0 (got " + std::to_string(passes.end_tolerance_s) +
-                      ")");
-  }
+  detail::check_fields(passes);
+  detail::check_fields(reference);
 }
 
 // ---------------------------------------------------------------------------------------------

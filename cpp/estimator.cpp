@@ -11,6 +11,7 @@
 #include <Eigen/LU>
 
 #include "rgc/error.hpp"
+#include "rgc/param_fields.hpp"
 
 namespace rgc {
 namespace {
@@ -228,35 +229,8 @@ EstimatorParams EstimatorParams::prototype_defaults() {
 }
 
 void EstimatorParams::validate() const {
-  if (!(rate_hz > 0.0) || !std::isfinite(rate_hz)) {
-    throw ConfigError("estimator.rate_hz must be finite and > 0, got " + std::to_string(rate_hz));
-  }
-  if (!(transition_dt_s > 0.0) || !std::isfinite(transition_dt_s)) {
-    throw ConfigError("estimator.transition_dt_s must be finite and > 0, got " + std::to_string(transition_dt_s));
-  }
-  if (!(cov_scale_ref_dt >= 0.0) || !std::isfinite(cov_scale_ref_dt)) {
-    throw ConfigError("estimator.cov_scale_ref_dt must be finite and >= 0 (0 = off), got " +
-                      std::to_string(cov_scale_ref_dt));
-  }
-  if (!(observation_time_constant_s >= 0.0) || !std::isfinite(observation_time_constant_s)) {
-    throw ConfigError("estimator.observation_time_constant_s must be finite and >= 0 (0 = off), got " +
-                      std::to_string(observation_time_constant_s));
-  }
-  if (!(max_estimate_rate >= 0.0) || !std::isfinite(max_estimate_rate)) {
-    throw ConfigError("estimator.max_estimate_rate must be finite and >= 0 (0 = off), got " +
-                      std::to_string(max_estimate_rate));
-  }
-  if (!(max_U_p_N >= 0.0) || !(max_U_v_N >= 0.0) || !std::isfinite(max_U_p_N) || !std::isfinite(max_U_v_N)) {
-    throw ConfigError("estimator.max_U_p_N and max_U_v_N must be finite and >= 0 (0 = off), got " +
-                      std::to_string(max_U_p_N) + ", " + std::to_string(max_U_v_N));
-  }
-  if (!(response_window_s >= 0.0) || !std::isfinite(response_window_s)) {
-    throw ConfigError("estimator.response_window_s must be finite and >= 0 (0 = off), got " +
-                      std::to_string(response_window_s));
-  }
-  if (!(response_smoothing > 0.0 && response_smoothing <= 1.0)) {
-    throw ConfigError("estimator.response_smoothing must be in (0, 1], got " + std::to_string(response_smoothing));
-  }
+  detail::check_fields(*this);  // the table's checks (cpp/param_fields.cpp); then the per-state lists,
+                                // tables and Gaussians
   for (int i = 0; i < kNumComplianceStates; ++i) {
     if (!std::isfinite(response_mean[i])) {
       throw ConfigError(state_field("response_mean", i) + " must be finite, got " + std::to_string(response_mean[i]));
@@ -264,10 +238,6 @@ void EstimatorParams::validate() const {
     if (!(response_sd[i] > 0.0) || !std::isfinite(response_sd[i])) {
       throw ConfigError(state_field("response_sd", i) + " must be finite and > 0, got " + std::to_string(response_sd[i]));
     }
-  }
-  if (!(output_smoothing_rate >= 0.0) || !std::isfinite(output_smoothing_rate)) {
-    throw ConfigError("estimator.output_smoothing_rate must be finite and >= 0 (0 = off), got " +
-                      std::to_string(output_smoothing_rate));
   }
   const std::pair<const char*, const Mat4*> tables[] = {{"a", &a}, {"b", &b}, {"c", &c}};
   for (const auto& [name, m] : tables) {

@@ -76,7 +76,7 @@ struct RolloutParams {
   double local_window_s = 0.25;    ///< [s] Local: the search stays within this of the previous s, > 0
   int max_newton_iterations = 12;  ///< Local: iterations per sample, >= 1
   double newton_tolerance_s = 1e-12;  ///< [s] Local: stop when the Newton step is below this, > 0
-  /// \throws ConfigError "rollout.samples: must be >= 1 (got 0)" and the like.
+  /// From the parameter table (cpp/param_fields.cpp). \throws ConfigError "rollout.samples: must be in [1, 100000] (got 0)" and the like.
   void validate() const;
 };
 

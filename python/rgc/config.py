@@ -26,6 +26,13 @@ Every key not listed raises :class:`rgc.ConfigError` naming it; so do values of 
 size, non-positive-definite matrices and out-of-range numbers (the C++ ``validate()`` of each block
 runs last, so the file loader and C++ agree). Other areas may add a section with
 :func:`register_section`.
+
+The keys, their types, the names of each option's values and the bounds are not written here: they
+are the C++ parameter tables (cpp/param_fields.cpp), read through ``rgc.ControllerParams.fields()``
+(:data:`FIELDS`). A parameter added there is loaded, dumped, validated and documented
+(:func:`parameter_table`, the table in docs/controller.md) without a change to this file. Only the
+fields of type "custom" (the estimator's tables and Gaussians) and the ``[gains.scale.<mode>]``
+tables are read by hand below.
 """
 from __future__ import annotations
 
@@ -138,90 +145,84 @@ def _reverse(choices: Mapping[str, Any], value: Any) -> str:
     raise ConfigError(f"unknown enum value {value!r}")
 
 
-MODES = {
-    "adaptive": _core.ControlMode.Adaptive,
-    "baseline": _core.ControlMode.Baseline,
-    "physical_only": _core.ControlMode.PhysicalOnly,
-    "verbal_only": _core.ControlMode.VerbalOnly,
-}
-COST_LAWS = {"paper": _core.CostLaw.Paper, "affine": _core.CostLaw.Affine}
-ROLLOUT_DYNAMICS = {"closed_loop": _core.RolloutDynamics.ClosedLoop,
-                    "verbal_channel": _core.RolloutDynamics.VerbalChannel}
-ROLLOUT_PROJECTION = {"local": _core.RolloutProjection.Local, "full": _core.RolloutProjection.Full}
-FORCE_FILTER = {"none": _core.ForceFilter.None_, "first_order": _core.ForceFilter.FirstOrder,
-                "ewma": _core.ForceFilter.Ewma}
-ADMITTANCE_INTEGRATION = {"exact_zoh": _core.AdmittanceIntegration.ExactZoh,
-                          "explicit_euler": _core.AdmittanceIntegration.ExplicitEuler}
-REFERENCE_LOOKUP = {"projection": _core.ReferenceLookup.Projection,
-                    "nearest_sample": _core.ReferenceLookup.NearestSample}
-PASS_TURN_RULE = {"path": _core.PassTurnRule.Path, "x_coordinate": _core.PassTurnRule.XCoordinate}
-BASELINE_ALLOCATION = {"variable_admittance": _core.BaselineAllocation.VariableAdmittance,
-                       "fixed": _core.BaselineAllocation.Fixed}
-GAIN_SCALE_MODES = ("adaptive", "baseline", "physical_only", "verbal_only")
+#: The parameter tables (cpp/param_fields.cpp): one dict per parameter, see
+#: ``rgc.ControllerParams.fields()``.
+FIELDS: list[dict[str, Any]] = list(_core.ControllerParams.fields())
 
 
-def _estimator_choices() -> dict[str, dict[str, Any]]:
-    return {
-        "features": {"error_vector": _core.ObservationFeatures.ErrorVector,
-                     "log_norms": _core.ObservationFeatures.LogNorms},
-        "labeling": {"paper": _core.TableLabeling.Paper, "prototype": _core.TableLabeling.Prototype},
-        "transition_input": {"wrench_norms": _core.TransitionInput.WrenchNorms,
-                             "prototype": _core.TransitionInput.Prototype},
-        "clock": {"fixed_rate": _core.EstimatorClock.FixedRate, "loop_period": _core.EstimatorClock.LoopPeriod},
-    }
+def _field(block: str, name: str) -> dict[str, Any]:
+    for f in FIELDS:
+        if f["block"] == block and f["name"] == name:
+            return f
+    raise KeyError(f"{block}.{name}")
 
 
-# --- sections ---------------------------------------------------------------------------------
-# Each simple section: key -> (attribute, parser); parser(field, value) -> value to assign.
+def _option_names(block: str, name: str) -> dict[str, int]:
+    """Config name -> the enum's integer value, of the option ``block.name``."""
+    return {k: v[0] for k, v in _field(block, name)["choices"].items()}
 
-_SIMPLE: dict[str, dict[str, tuple[str, Callable[[str, Any], Any]]]] = {
-    "admittance": {"M": ("M", _spd3), "B": ("B", _spd3),
-                   "integration": ("integration", lambda f, v: _choice(f, v, ADMITTANCE_INTEGRATION))},
-    "reference": {"lookup": ("lookup", lambda f, v: _choice(f, v, REFERENCE_LOOKUP)),
-                  "turn_rule": ("turn_rule", lambda f, v: _choice(f, v, PASS_TURN_RULE))},
-    "allocation": {
-        "cost_law": ("cost_law", lambda f, v: _choice(f, v, COST_LAWS)),
-        "c_p_coefficients": ("c_p_coefficients", lambda f, v: _vec(f, v, 3)),
-        "c_v_coefficients": ("c_v_coefficients", lambda f, v: _vec(f, v, 3)),
-        "degenerate_sum": ("degenerate_sum", _float),
-    },
-    "rollout": {
-        "enabled": ("enabled", _bool),
-        "horizon_s": ("horizon_s", _float),
-        "samples": ("samples", _int),
-        "every_k_ticks": ("every_k_ticks", _int),
-        "dynamics": ("dynamics", lambda f, v: _choice(f, v, ROLLOUT_DYNAMICS)),
-        "allocation_factor": ("allocation_factor", _bool),
-        "projection": ("projection", lambda f, v: _choice(f, v, ROLLOUT_PROJECTION)),
-        "local_window_s": ("local_window_s", _float),
-        "max_newton_iterations": ("max_newton_iterations", _int),
-        "newton_tolerance_s": ("newton_tolerance_s", _float),
-    },
-    "baseline": {
-        "allocation": ("allocation", lambda f, v: _choice(f, v, BASELINE_ALLOCATION)),
-        "k": ("k", _float),
-        "fixed_A_p": ("fixed_A_p", _float),
-        "held_P_hat": ("held_P_hat", _float),
-        "held_V_hat": ("held_V_hat", _float),
-    },
-    "passes": {"repetitions": ("repetitions", _int), "end_tolerance_s": ("end_tolerance_s", _float),
-               "end_tolerance_m": ("end_tolerance_m", _float),
-               "reversal_fraction": ("reversal_fraction", _float), "reversal_s": ("reversal_s", _float),
-               "reversal_speed_m_s": ("reversal_speed_m_s", _float), "reversal_updates": ("reversal_updates", _int)},
-    "force_filter": {"kind": ("kind", lambda f, v: _choice(f, v, FORCE_FILTER)), "cutoff_hz": ("cutoff_hz", _float),
-                     "ewma_time_constant_s": ("ewma_time_constant_s", _float), "deadband_N": ("deadband_N", _float)},
-    "force_limit": {"enabled": ("enabled", _bool), "limit_N": ("limit_N", _float),
-                    "knee_fraction": ("knee_fraction", _float), "give_way_time_s": ("give_way_time_s", _float),
-                    "recover_time_s": ("recover_time_s", _float)},
-    "ends": {k: (k, _float) for k in ("still_speed_m_s", "dwell_s", "slow_fraction", "lead_rate", "lead_max_s",
-                                      "stall_time_s", "stall_progress")},
-}
 
-_GAIN_KEYS = ("K_p", "B_p", "K_v", "B_v")
-_ESTIMATOR_FLOATS = ("rate_hz", "transition_dt_s", "cov_scale_ref_dt", "output_smoothing_rate",
-                     "observation_time_constant_s", "max_estimate_rate", "max_U_p_N", "max_U_v_N",
-                     "response_window_s", "response_smoothing")
-_ESTIMATOR_STATE_LISTS = ("response_mean", "response_sd")  # 4 numbers, rgc state order
+#: The controller modes by config name (the study's paper conditions; declared once, in C++).
+MODE_NAMES: tuple[str, ...] = tuple(_option_names("", "mode"))
+MODES = {name: _core.ControlMode(value) for name, value in _option_names("", "mode").items()}
+GAIN_SCALE_MODES = MODE_NAMES
+
+# Blocks read and written generically from the tables: block -> {key: field}. The gain scales
+# ("gains.scale.<mode>") and the custom fields are handled by _apply_gains / _apply_estimator.
+_BLOCKS: dict[str, dict[str, dict[str, Any]]] = {}
+for _f in FIELDS:
+    if _f["block"] and not _f["block"].startswith("gains.scale"):
+        _BLOCKS.setdefault(_f["block"], {})[_f["name"]] = _f
+del _f
+_SIMPLE = {b: spec for b, spec in _BLOCKS.items() if b not in ("gains", "estimator")}
+
+
+def _parse(block_obj: Any, field: dict[str, Any], where: str, value: Any) -> Any:
+    """The value to assign for TOML ``value`` of the table field ``field``."""
+    kind = field["type"]
+    if kind == "float":
+        return _float(where, value)
+    if kind == "int":
+        return _int(where, value)
+    if kind == "bool":
+        return _bool(where, value)
+    if kind == "spd3":
+        return _spd3(where, value)
+    if kind == "vec3":
+        return _vec(where, value, 3)
+    if kind == "choice":
+        code = _choice(where, value, {k: v[0] for k, v in field["choices"].items()})
+        return type(getattr(block_obj, field["name"]))(code)  # the pybind11 enum of the member
+    raise ConfigError(f"{where}: not a simple field ({kind})")
+
+
+def _unparse(block_obj: Any, field: dict[str, Any]) -> Any:
+    """The TOML value of a table field of ``block_obj`` (what _parse reads back unchanged)."""
+    v = getattr(block_obj, field["name"])
+    kind = field["type"]
+    if kind == "float":
+        return float(v)
+    if kind == "int":
+        return int(v)
+    if kind == "bool":
+        return bool(v)
+    if kind in ("spd3", "vec3"):
+        return _m(v)
+    if kind == "choice":
+        for name, (code, _doc) in field["choices"].items():
+            if code == int(v):
+                return name
+        raise ConfigError(f"{field['block']}.{field['name']}: unknown enum value {v!r}")
+    raise ConfigError(f"{field['block']}.{field['name']}: not a simple field ({kind})")
+
+
+def _apply_block(p: Any, block: str, table: Mapping[str, Any], keys: Mapping[str, dict[str, Any]]) -> None:
+    obj = getattr(p, block)
+    for key, value in table.items():
+        if key in keys:
+            setattr(obj, key, _parse(obj, keys[key], f"{block}.{key}", value))
+    setattr(p, block, obj)
+
 
 _EXTRA_SECTIONS: dict[str, Callable[[Any, Mapping[str, Any]], None] | None] = {"identification": None}
 
@@ -231,7 +232,7 @@ def register_section(name: str, apply: Callable[[Any, Mapping[str, Any]], None] 
 
     For areas whose parameters live beside the controller's in one file (e.g. ``[safety]``).
     """
-    if name in _SIMPLE or name in ("gains", "estimator", "mode", "defaults"):
+    if name in _BLOCKS or name in ("mode", "defaults"):
         raise ValueError(f"section {name!r} belongs to the controller")
     _EXTRA_SECTIONS[name] = apply
 
@@ -244,36 +245,33 @@ def _check_keys(section: str, table: Mapping[str, Any], allowed) -> None:
 
 
 def _apply_gains(p, table: Mapping[str, Any]) -> None:
-    _check_keys("gains", table, (*_GAIN_KEYS, "scale"))
-    g = p.gains
-    for key in _GAIN_KEYS:
-        if key in table:
-            setattr(g, key, _spd3(f"gains.{key}", table[key]))
+    keys = _BLOCKS["gains"]
+    _check_keys("gains", table, (*keys, "scale"))
+    _apply_block(p, "gains", {k: v for k, v in table.items() if k != "scale"}, keys)
     if "scale" in table:
+        g = p.gains
         scale = _table("gains.scale", table["scale"])
         _check_keys("gains.scale", scale, GAIN_SCALE_MODES)
+        scale_keys = {f["name"]: f for f in FIELDS if f["block"] == "gains.scale.<mode>"}
         for mode, entry in scale.items():
             entry = _table(f"gains.scale.{mode}", entry)
-            _check_keys(f"gains.scale.{mode}", entry, ("physical", "verbal"))
+            _check_keys(f"gains.scale.{mode}", entry, scale_keys)
             s = getattr(g, mode)
-            for k in ("physical", "verbal"):
-                if k in entry:
-                    val = _float(f"gains.scale.{mode}.{k}", entry[k])
-                    if val <= 0:
-                        raise ConfigError(f"gains.scale.{mode}.{k}: must be > 0 (got {val})")
-                    setattr(s, k, val)
+            for k, value in entry.items():
+                setattr(s, k, _parse(s, scale_keys[k], f"gains.scale.{mode}.{k}", value))
             setattr(g, mode, s)
-    p.gains = g
+        p.gains = g
+
+
+_ESTIMATOR_STATE_LISTS = ("response_mean", "response_sd")  # custom fields: one number per state
 
 
 def _apply_estimator(p, table: Mapping[str, Any]) -> None:
-    choices = _estimator_choices()
-    allowed = (*_ESTIMATOR_FLOATS, *_ESTIMATOR_STATE_LISTS, *choices, "a", "b", "c", "mean", "covariance",
-               "underflow_reset", "stochastic_projection")
-    _check_keys("estimator", table, allowed)
+    keys = _BLOCKS["estimator"]
+    _check_keys("estimator", table, keys)
     est = p.estimator
     if "features" in table:
-        features = _choice("estimator.features", table["features"], choices["features"])
+        features = _parse(est, keys["features"], "estimator.features", table["features"])
         if features != est.features and ("mean" not in table or "covariance" not in table):
             # The Gaussians of the other feature set are that option's defaults (docs/estimator.md).
             src = (_core.EstimatorParams.prototype_defaults()
@@ -281,29 +279,14 @@ def _apply_estimator(p, table: Mapping[str, Any]) -> None:
             est.mean = src.mean
             est.covariance = src.covariance
         est.features = features
-    for key in ("labeling", "transition_input", "clock"):
-        if key in table:
-            setattr(est, key, _choice(f"estimator.{key}", table[key], choices[key]))
-    for key in _ESTIMATOR_FLOATS:
-        if key in table:
-            val = _float(f"estimator.{key}", table[key])
-            if key in ("rate_hz", "transition_dt_s") and val <= 0:
-                raise ConfigError(f"estimator.{key}: must be > 0 (got {val})")
-            if key not in ("rate_hz", "transition_dt_s") and val < 0:
-                raise ConfigError(f"estimator.{key}: must be >= 0 (got {val})")
-            setattr(est, key, val)
-    for key in ("underflow_reset", "stochastic_projection"):
-        if key in table:
-            setattr(est, key, _bool(f"estimator.{key}", table[key]))
-    if "response_smoothing" in table and not 0.0 < est.response_smoothing <= 1.0:
-        raise ConfigError(f"estimator.response_smoothing: must be in (0, 1] (got {est.response_smoothing})")
-    for key in _ESTIMATOR_STATE_LISTS:
+    for key, value in table.items():
+        if key != "features" and keys[key]["type"] != "custom":
+            setattr(est, key, _parse(est, keys[key], f"estimator.{key}", value))
+    for key in _ESTIMATOR_STATE_LISTS:  # 4 numbers, rgc state order (C++ validate checks each entry)
         if key in table:
             v = _array(f"estimator.{key}", table[key])
-            if v.shape != (4,) or not np.all(np.isfinite(v)):
+            if v.shape != (4,):
                 raise ConfigError(f"estimator.{key}: expected 4 finite numbers in rgc state order (got {table[key]!r})")
-            if key == "response_sd" and np.any(v <= 0):
-                raise ConfigError(f"estimator.response_sd: every entry must be > 0 (got {table[key]!r})")
             setattr(est, key, [float(x) for x in v])
     if isinstance(table.get("b"), str):
         # Named tables: Table 4 of the paper, or the prototype's B as executed (17.7 in every logit).
@@ -336,7 +319,7 @@ def _apply_estimator(p, table: Mapping[str, Any]) -> None:
 
 def _from_dict(d: Mapping[str, Any]):
     d = _table("parameter file", d)
-    allowed = ("defaults", "mode", "gains", "estimator", *_SIMPLE, *_EXTRA_SECTIONS)
+    allowed = ("defaults", "mode", *_BLOCKS, *_EXTRA_SECTIONS)
     _check_keys("", d, allowed)
     preset = d.get("defaults", "paper")
     if preset == "paper":
@@ -346,17 +329,13 @@ def _from_dict(d: Mapping[str, Any]):
     else:
         raise ConfigError(f"defaults: expected 'paper' or 'prototype' (got {preset!r})")
     if "mode" in d:
-        p.mode = _choice("mode", d["mode"], MODES)
+        p.mode = _parse(p, _field("", "mode"), "mode", d["mode"])
     for section, spec in _SIMPLE.items():
         if section not in d:
             continue
         table = _table(section, d[section])
         _check_keys(section, table, spec)
-        block = getattr(p, section)
-        for key, value in table.items():
-            attr, parse = spec[key]
-            setattr(block, attr, parse(f"{section}.{key}", value))
-        setattr(p, section, block)
+        _apply_block(p, section, table, spec)
     if "gains" in d:
         _apply_gains(p, _table("gains", d["gains"]))
     if "estimator" in d:
@@ -400,52 +379,85 @@ def _m(a) -> list:
 def dump_controller_params(p) -> dict:
     """The resolved parameters as a dict that :func:`load_controller_params` reads back unchanged
     (matrices written in full, 3x3; TOML-serializable, e.g. with ``tomli_w.dumps``)."""
-    choices = _estimator_choices()
-    est = p.estimator
-    out: dict[str, Any] = {"mode": _reverse(MODES, p.mode)}
-    out["admittance"] = {"M": _m(p.admittance.M), "B": _m(p.admittance.B),
-                         "integration": _reverse(ADMITTANCE_INTEGRATION, p.admittance.integration)}
-    out["reference"] = {"lookup": _reverse(REFERENCE_LOOKUP, p.reference.lookup),
-                        "turn_rule": _reverse(PASS_TURN_RULE, p.reference.turn_rule)}
+    out: dict[str, Any] = {"mode": _unparse(p, _field("", "mode"))}
+    for block, keys in _BLOCKS.items():
+        obj = getattr(p, block)
+        out[block] = {k: _unparse(obj, f) for k, f in keys.items() if f["type"] != "custom"}
     g = p.gains
-    out["gains"] = {k: _m(getattr(g, k)) for k in _GAIN_KEYS}
-    out["gains"]["scale"] = {mode: {"physical": float(getattr(g, mode).physical),
-                                    "verbal": float(getattr(g, mode).verbal)} for mode in GAIN_SCALE_MODES}
-    out["estimator"] = {
-        **{k: float(getattr(est, k)) for k in _ESTIMATOR_FLOATS},
-        **{k: _reverse(choices[k], getattr(est, k)) for k in choices},
-        "underflow_reset": bool(est.underflow_reset), "stochastic_projection": bool(est.stochastic_projection),
-        **{k: [float(x) for x in getattr(est, k)] for k in _ESTIMATOR_STATE_LISTS},
-        "a": _m(est.a), "b": _m(est.b), "c": _m(est.c),
-        "mean": [_m(v) for v in est.mean],
-        "covariance": [_m(c) for c in est.covariance],
-    }
-    a = p.allocation
-    out["allocation"] = {"cost_law": _reverse(COST_LAWS, a.cost_law), "c_p_coefficients": _m(a.c_p_coefficients),
-                         "c_v_coefficients": _m(a.c_v_coefficients), "degenerate_sum": float(a.degenerate_sum)}
-    r = p.rollout
-    out["rollout"] = {"enabled": bool(r.enabled), "horizon_s": float(r.horizon_s), "samples": int(r.samples),
-                      "every_k_ticks": int(r.every_k_ticks), "dynamics": _reverse(ROLLOUT_DYNAMICS, r.dynamics),
-                      "allocation_factor": bool(r.allocation_factor),
-                      "projection": _reverse(ROLLOUT_PROJECTION, r.projection),
-                      "local_window_s": float(r.local_window_s),
-                      "max_newton_iterations": int(r.max_newton_iterations),
-                      "newton_tolerance_s": float(r.newton_tolerance_s)}
-    b = p.baseline
-    out["baseline"] = {"allocation": _reverse(BASELINE_ALLOCATION, b.allocation), "k": float(b.k),
-                       "fixed_A_p": float(b.fixed_A_p), "held_P_hat": float(b.held_P_hat),
-                       "held_V_hat": float(b.held_V_hat)}
-    out["passes"] = {"repetitions": int(p.passes.repetitions), "end_tolerance_s": float(p.passes.end_tolerance_s),
-                     "end_tolerance_m": float(p.passes.end_tolerance_m),
-                     "reversal_fraction": float(p.passes.reversal_fraction), "reversal_s": float(p.passes.reversal_s),
-                     "reversal_speed_m_s": float(p.passes.reversal_speed_m_s),
-                     "reversal_updates": int(p.passes.reversal_updates)}
-    f = p.force_filter
-    out["force_filter"] = {"kind": _reverse(FORCE_FILTER, f.kind), "cutoff_hz": float(f.cutoff_hz),
-                           "ewma_time_constant_s": float(f.ewma_time_constant_s), "deadband_N": float(f.deadband_N)}
-    fl = p.force_limit
-    out["force_limit"] = {"enabled": bool(fl.enabled), "limit_N": float(fl.limit_N),
-                          "knee_fraction": float(fl.knee_fraction), "give_way_time_s": float(fl.give_way_time_s),
-                          "recover_time_s": float(fl.recover_time_s)}
-    out["ends"] = {k: float(getattr(p.ends, k)) for k in _SIMPLE["ends"]}
+    out["gains"]["scale"] = {mode: {f["name"]: _unparse(getattr(g, mode), f) for f in FIELDS
+                                    if f["block"] == "gains.scale.<mode>"} for mode in GAIN_SCALE_MODES}
+    est = p.estimator
+    out["estimator"].update({k: [float(x) for x in getattr(est, k)] for k in _ESTIMATOR_STATE_LISTS})
+    out["estimator"].update({"a": _m(est.a), "b": _m(est.b), "c": _m(est.c),
+                             "mean": [_m(v) for v in est.mean], "covariance": [_m(c) for c in est.covariance]})
     return out
+
+
+def _toml_value(field: dict[str, Any], value: Any) -> str:
+    if field["type"] == "choice":
+        return f'`"{value}"`'
+    if field["type"] == "bool":
+        return f"`{str(value).lower()}`"
+    if field["type"] == "spd3":
+        a = np.asarray(value, dtype=float)
+        if np.allclose(a, a[0, 0] * np.eye(3), rtol=0, atol=0):
+            return f"`{a[0, 0]:g}` (x I)"
+        if np.allclose(a, np.diag(np.diag(a)), rtol=0, atol=0):
+            return f"diag `{[float(x) for x in np.diag(a)]}`"
+        return "3x3"
+    if field["type"] == "vec3":
+        return f"`{[float(x) for x in value]}`"
+    if field["type"] == "custom":
+        return "see docs/estimator.md"
+    return f"`{value:g}`" if isinstance(value, float) else f"`{value}`"
+
+
+def parameter_table() -> str:
+    """The parameter table of docs/controller.md (Markdown), generated from the C++ tables: key,
+    type, unit, allowed values, the paper's default, the prototype's where it differs, and what the
+    parameter does. ``python -m rgc.config --docs`` prints it; tests/python/test_param_fields.py
+    checks that the docs carry exactly this text."""
+    paper = dump_controller_params(_core.ControllerParams.paper_defaults())
+    proto = dump_controller_params(_core.ControllerParams.prototype_defaults())
+
+    def value(d: dict, f: dict) -> Any:
+        if f["block"] == "":
+            return d[f["name"]]
+        if f["block"] == "gains.scale.<mode>":
+            vals = {m: d["gains"]["scale"][m][f["name"]] for m in GAIN_SCALE_MODES}
+            return vals if len(set(vals.values())) > 1 else next(iter(vals.values()))
+        return d[f["block"]].get(f["name"]) if f["type"] != "custom" else None
+
+    def show(f: dict, v: Any) -> str:
+        if isinstance(v, dict):
+            return ", ".join(f"{m} `{x:g}`" for m, x in v.items())
+        return _toml_value(f, v)
+
+    lines = ["| key | type | unit | allowed | paper default | prototype | description |",
+             "| --- | --- | --- | --- | --- | --- | --- |"]
+    for f in FIELDS:
+        key = f"{f['block']}.{f['name']}" if f["block"] else f["name"]
+        allowed = f["bounds"]
+        if f["type"] == "choice":
+            allowed = ", ".join(f"`{c}`" for c in f["choices"])
+        elif f["type"] == "spd3":
+            allowed = "SPD"
+        pv, qv = value(paper, f), value(proto, f)
+        differs = f["type"] != "custom" and pv != qv
+        desc = f["description"]
+        if f["type"] == "choice":
+            desc += "; " + "; ".join(f"`{c}`: {doc}" for c, (_v, doc) in f["choices"].items())
+        lines.append(f"| `{key}` | {f['type']} | {f['unit'] or '-'} | {allowed or 'any'} | {show(f, pv)} | "
+                     f"{show(f, qv) if differs else '='} | {desc.replace('|', '/')} |")
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    import sys
+
+    if sys.argv[1:] == ["--docs"]:
+        print(parameter_table(), end="")
+    else:
+        print("usage: python -m rgc.config --docs   (prints the parameter table of docs/controller.md)",
+              file=sys.stderr)
+        sys.exit(2)

@@ -72,14 +72,15 @@ def test_no_overlapping_utterances(f2l, strong_profile):
 
 
 def test_minimum_impulse_threshold(f2l, strong_profile):
-    policy = SpeechPolicy(f2l=f2l)
+    assert SpeechPolicyConfig().min_impulse_Ns == 0.0  # the paper has no threshold
+    policy = SpeechPolicy(f2l=f2l, config={"min_impulse_Ns": 1.0})  # the prototype's
     J = strong_profile.sum(axis=0) * DT
     weak = strong_profile * (0.99 / np.linalg.norm(J))   # impulse 0.99 N s
     just = strong_profile * (1.01 / np.linalg.norm(J))   # impulse 1.01 N s
     assert policy.decide(0.0, weak, DT, 0.0, 0.0) is None
     assert policy.decide(0.1, just, DT, 0.0, 0.0) is not None
     # the impulse 3-vector works as input too (direction only, no adverb)
-    p2 = SpeechPolicy(f2l=f2l, config={"ratio_low": 1e9})  # no encouragement quota
+    p2 = SpeechPolicy(f2l=f2l, config={"ratio_low": 1e9, "min_impulse_Ns": 1.0})  # no encouragement quota
     u = p2.decide(0.0, J, None, 0.0, 0.0)
     assert u.direction == "right" and u.adverb is None
     assert p2.decide(10.0, 0.5 * J / np.linalg.norm(J), None, 0.0, 0.0) is None
@@ -107,7 +108,7 @@ def test_encouraging_share_grows_with_V_hat(f2l, strong_profile):
 
 def test_encouragement_when_V_hat_rises_after_an_utterance(f2l, strong_profile):
     weak = strong_profile * 1e-3  # under the threshold: nothing else would be said
-    cfg = {"ratio_low": 1e9, "ratio_high": 1e9, "encourage_bypasses_rate": True}
+    cfg = {"ratio_low": 1e9, "ratio_high": 1e9, "encourage_bypasses_rate": True, "min_impulse_Ns": 1.0}
     p = SpeechPolicy(cfg, f2l=f2l)
     first = p.decide(0.0, strong_profile, DT, 0.0, 0.3)
     assert first.category == "instructional"

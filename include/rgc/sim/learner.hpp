@@ -68,7 +68,10 @@ struct LearnerParams {
   double forget_tau_s = 5.0;      ///< [s] a re-planned offset fades back to the remembered path; > 0
   // --- what it hears
   double reaction_delay_s = 0.4;  ///< [s] from the END of an utterance to the start of acting on it; [0, 3]
-  double verbal_gain = 1.0;       ///< [-] scale of its reading of an instruction when V = 1; (0, 3]
+  /// [-] scale of its reading of an instruction when V = 1; (0, 3]. 0.1: the value every simulated
+  /// participant runs (the population takes it from here; docs/learner.md, "Parameters changed after
+  /// seeing results": the corpus's isometric pushes turned into motion of a transparent admittance).
+  double verbal_gain = 0.1;
   double verbal_residual = 0.1;   ///< [-] fraction of its reading it still acts on when V = 0; [0, 1]
   // --- limits and noise
   double force_max_N = 30.0;        ///< [N] largest force magnitude it applies; (0, 200]

@@ -17,6 +17,7 @@ from typing import Any, Callable, Mapping
 import pandas as pd
 
 import rgc
+from rgc.sim.trial import CONDITIONS
 
 from . import figures as _figures
 from . import hypotheses as _hyp
@@ -138,9 +139,7 @@ def _summary(metrics: pd.DataFrame) -> dict:
             "stalled": int((stalled["value"] > 0).sum()),
             "stalled_known": bool(stalled["value"].notna().any()),
             "participants": int(metrics["participant"].nunique()),
-            "conditions": [c for c in ("verbal_only", "physical_only", "baseline", "adaptive",
-                                       "adaptive_oracle", "adaptive_fixed")
-                           if c in set(metrics["condition"])]}
+            "conditions": [c for c in CONDITIONS if c in set(metrics["condition"])]}
 
 
 def _write_tables(out_dir: str, metrics: pd.DataFrame, cfg: Mapping[str, Any]):

@@ -14,6 +14,8 @@ from typing import Any, Mapping
 
 import pandas as pd
 
+from rgc.sim.trial import CONDITIONS
+
 from . import tables as _tables
 from .io import read_trial_info
 
@@ -33,7 +35,7 @@ tr.flagged td{background:#fff4e5}
 
 VERDICT_CLASS = {"supported": "supported", "not supported": "not", "partly supported": "partly",
                  "not tested": "untested"}
-ORDER = ["verbal_only", "physical_only", "baseline", "adaptive", "adaptive_oracle", "adaptive_fixed"]
+ORDER = list(CONDITIONS)  # rgc.sim.trial: the paper's four (the C++ parameter table), then the ablations
 
 
 def _fmt(x: Any) -> str:

@@ -57,7 +57,7 @@ class SpeechPolicyConfig:
     rate_a: float = 0.57                   # words/s = exp(rate_a - rate_b (P_hat + V_hat)), App. A
     rate_b: float = 0.80
     gap_rule: str = "words"                # words (paper: words/s) | mean_words (prototype)
-    min_impulse_Ns: float = 1.0            # [N s] prototype's speaking threshold on |impulse|
+    min_impulse_Ns: float = 0.0            # [N s] threshold on |impulse|: the paper has none (0); the prototype's 1.0
     ratio_low: float = 3.67                # instructional:encouraging at V_hat = 0 (Fig. 17c)
     ratio_high: float = 1.60               # ... at V_hat = 1
     encourage_after_rise: bool = True      # the prototype's encouragement rule on/off

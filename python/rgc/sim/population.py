@@ -48,7 +48,9 @@ DEFAULT_POPULATION: dict[str, dict[str, Any]] = {
     "voluntary_force_N": {"dist": "fixed", "value": 0.5},
     "forget_tau_s": {"dist": "lognormal", "median": 5.0, "sigma": 0.3, "low": 2.5, "high": 10.0},
     "reaction_delay_s": {"dist": "lognormal", "median": 0.4, "sigma": 0.25, "low": 0.2, "high": 0.8},
-    "verbal_gain": {"dist": "fixed", "value": 0.1},  # isometric corpus scale -> motion (docs/learner.md); personal strength lives in the reading
+    # isometric corpus scale -> motion (docs/learner.md); personal strength lives in the reading.
+    # The value is LearnerParams' own default (declared once, include/rgc/sim/learner.hpp).
+    "verbal_gain": {"dist": "fixed", "value": _core.LearnerParams().verbal_gain},
     "verbal_residual": {"dist": "uniform", "low": 0.0, "high": 0.2},
     "force_max_N": {"dist": "normal", "mean": 30.0, "sd": 5.0, "low": 20.0, "high": 40.0},
     "tremor_rms_N": {"dist": "lognormal", "median": 0.15, "sigma": 0.3, "low": 0.07, "high": 0.3},

@@ -35,17 +35,20 @@ import numpy as np
 
 import rgc
 from rgc import _core
+from rgc.config import MODE_NAMES
 
 from .exercise import demonstration
 from .learner import listen, make_reader
 from .population import learner_params, sample_participants, trial_seeds
 from .telemetry import TrialWriter, typed_column, write_trial_info
 
-CONDITIONS = ("verbal_only", "physical_only", "baseline", "adaptive", "adaptive_oracle", "adaptive_fixed")
-_MODES = {
-    "verbal_only": "verbal_only", "physical_only": "physical_only", "baseline": "baseline",
-    "adaptive": "adaptive", "adaptive_oracle": "adaptive", "adaptive_fixed": "adaptive",
-}
+#: The ablations: the adaptive controller with its compliance estimate replaced (the learner's true
+#: (P, V), or fixed values), by condition name -> the controller mode they run.
+ABLATIONS = {"adaptive_oracle": "adaptive", "adaptive_fixed": "adaptive"}
+#: Every condition: the controller modes (the paper's four, declared once in the C++ parameter
+#: table, cpp/param_fields.cpp; rgc.config.MODE_NAMES), then the ablations.
+CONDITIONS = MODE_NAMES + tuple(ABLATIONS)
+_MODES = {**{m: m for m in MODE_NAMES}, **ABLATIONS}
 _POLICY = {
     "verbal_only": "fixed", "physical_only": None, "baseline": "fixed",
     "adaptive": "adaptive", "adaptive_oracle": "adaptive", "adaptive_fixed": "adaptive",
@@ -220,14 +223,13 @@ def _sensor_fault(d: Mapping[str, Any]) -> _core.SensorFault:
 def make_speech_policy(condition: str, speech: Mapping[str, Any], seed: int, wpm: float):
     """The speech policy of a condition (None for physical_only), the same in simulation and on a
     real robot: fixed for baseline and verbal_only, adaptive for the adaptive conditions. The paper
-    has no minimum-impulse threshold (the prototype's adaptive controller used 1 N s; set
-    ``min_impulse_Ns = 1.0`` for it). docs/simulation.md, "Speech threshold"."""
+    has no minimum-impulse threshold, the default of SpeechPolicyConfig (the prototype's adaptive
+    controller used 1 N s; set ``min_impulse_Ns = 1.0`` for it). docs/simulation.md, "Speech threshold"."""
     if _POLICY[condition] is None:
         return None
     from rgc.language import SpeechPolicy
 
     cfg = dict(speech)
-    cfg.setdefault("min_impulse_Ns", 0.0)
     cfg.setdefault("seed", int(np.random.SeedSequence([int(seed), 11]).generate_state(1, np.uint32)[0]))
     cfg.setdefault("wpm", float(wpm))
     f2l = _force_to_language()

@@ -33,11 +33,15 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10 (the tomli depende
     import tomli as tomllib
 
 import rgc
+import rgc.config
+import rgc.sim.trial as _sim_trial
 
-#: The paper's four conditions (Sec. 2.2), in the order the tables list them.
-PAPER_CONDITIONS = ("verbal_only", "physical_only", "baseline", "adaptive")
-#: Ablation name (``[study] ablations``) -> the condition name handed to ``rgc.sim.run_trial``.
-ABLATION_CONDITIONS = {"oracle": "adaptive_oracle", "fixed": "adaptive_fixed"}
+#: The paper's four conditions (Sec. 2.2), in the order the tables list them: the controller modes
+#: of the C++ parameter table (declared once, cpp/param_fields.cpp; rgc.config.MODE_NAMES).
+PAPER_CONDITIONS = rgc.config.MODE_NAMES
+#: Ablation name (``[study] ablations``) -> the condition name handed to ``rgc.sim.run_trial``
+#: (``rgc.sim.trial.ABLATIONS``: "adaptive_oracle" is ablation "oracle").
+ABLATION_CONDITIONS = {name.split("_", 1)[1]: name for name in _sim_trial.ABLATIONS}
 #: Every condition the study knows.
 ALL_CONDITIONS = PAPER_CONDITIONS + tuple(ABLATION_CONDITIONS.values())
 #: All four compliance regimes (P, V), in the order of include/rgc/compliance_state.hpp (2P + V).

@@ -19,12 +19,13 @@ import numpy as np
 import pandas as pd
 
 import rgc
+from rgc.sim.trial import CONDITIONS
 
 from . import sweep as _sweep
 
 TABLE_FILE = "sweep_table.csv"
 REPORT_FILE = "sweep_report.html"
-CONDITION_ORDER = ("verbal_only", "physical_only", "baseline", "adaptive", "adaptive_oracle", "adaptive_fixed")
+CONDITION_ORDER = CONDITIONS  # rgc.sim.trial (the paper's four from the C++ parameter table, then the ablations)
 
 
 def _x_columns(described: dict) -> list[tuple[str, str, str]]:

@@ -1,0 +1,74 @@
+#pragma once
+/// \file param_fields.hpp
+/// One declaration per controller parameter (issue 13 item 5). cpp/param_fields.cpp holds one
+/// table per parameter block (`[rollout]`, `[ends]`, ...): for each field its name, type, unit,
+/// bounds, description and, for an option, the config names of its enum values; the type and the
+/// default are the struct member's own (the member is named in the table through a pointer to
+/// member, so a table entry cannot name a field that does not exist). From these tables:
+/// - each block's `validate()` (bounds, finiteness, SPD matrices; messages "<block>.<field>: ...");
+/// - `controller_parameter_fields()`, exposed to Python as `rgc.ControllerParams.fields()`, which
+///   `rgc.config` iterates to load and dump TOML and `rgc.config.parameter_table()` turns into the
+///   parameter table of docs/controller.md (a test checks that the docs carry exactly that table).
+/// Checks that relate several fields (the affine cost law's monotonicity, the estimator's tables
+/// and Gaussians) stay in the block's own validate(), after the table's.
+#include <limits>
+#include <string>
+#include <vector>
+
+namespace rgc {
+
+/// An interval of allowed values; each end open or closed, infinite when absent.
+struct ParamBounds {
+  double lo = -std::numeric_limits<double>::infinity();
+  double hi = std::numeric_limits<double>::infinity();
+  bool lo_open = false, hi_open = false;
+  bool contains(double v) const noexcept;
+  /// "> 0", ">= 1", "in [0, 1]", "in (0, 1)", "" (any value).
+  std::string text() const;
+};
+
+/// One value of an option: its config name (TOML) and the enum's integer value.
+struct ParamChoice {
+  std::string name;
+  int value = 0;
+  std::string description;
+};
+
+/// One parameter.
+struct ParamField {
+  std::string block;  ///< "rollout", "gains.scale.<mode>" ("" for the top-level `mode`)
+  std::string name;   ///< the TOML key = the C++ and Python member name
+  /// "float", "int", "bool", "choice", "spd3" (scalar, 3-vector or 3x3 in TOML), "vec3", or "custom"
+  /// (a field with its own format, e.g. the estimator's tables: rgc.config reads it).
+  std::string type;
+  std::string unit;  ///< "s", "N", "1" (dimensionless), "" (none: bools, options, counts)
+  ParamBounds bounds;
+  std::string description;
+  std::vector<ParamChoice> choices;  ///< type "choice": the enum's values
+};
+
+struct AdmittanceParams;
+struct AllocationParams;
+struct ControllerParams;
+struct EstimatorParams;
+struct PassOptions;
+struct ReferenceParams;
+
+namespace detail {
+/// The table's checks of one block (the block's validate() calls them first). \throws ConfigError.
+void check_fields(const ControllerParams& p);  ///< the top-level fields (mode)
+void check_fields(const AdmittanceParams& p);
+void check_fields(const AllocationParams& p);
+void check_fields(const EstimatorParams& p);
+void check_fields(const PassOptions& p);
+void check_fields(const ReferenceParams& p);
+}  // namespace detail
+
+/// Every parameter of ControllerParams, in the order of the docs table.
+const std::vector<ParamField>& controller_parameter_fields();
+
+/// The config name of `value` of the option `block`.`name` ("" if unknown), and back (-1 if unknown).
+std::string param_choice_name(const std::string& block, const std::string& name, int value);
+int param_choice_value(const std::string& block, const std::string& name, const std::string& choice);
+
+}  // namespace rgc
