@@ -109,3 +109,20 @@ def test_the_estimator_is_calibrated_once_and_reused(tmp_path):
     stamp = path.stat().st_mtime_ns
     runner.run_study(cfg, str(tmp_path), jobs=1, progress=False, analyze=False)
     assert path.stat().st_mtime_ns == stamp
+
+
+def test_the_run_analysis_from_trial_json_equals_the_recomputation(small_study, tmp_path):
+    # The study's own analysis takes each trial's metrics from trial.json; `rgc-study analyze`
+    # recomputes them from the telemetry and events. Both must give the same metrics.csv.
+    import shutil
+
+    from rgc import analysis
+
+    out, _ = small_study
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    analysis.analyze(str(copy), jobs=1)  # recomputed from the telemetry
+    a = pd.read_csv(out / "metrics.csv")
+    b = pd.read_csv(copy / "metrics.csv")
+    pd.testing.assert_frame_equal(a, b)
+    assert (copy / "tables.csv").read_text() == (out / "tables.csv").read_text()

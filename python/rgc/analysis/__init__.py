@@ -67,23 +67,31 @@ def recorded_metrics(stored: Mapping[str, Any], rule: str) -> dict[str, float]:
 
 
 def collect_metrics(out_dir: str, cfg: Mapping[str, Any], progress: Callable[[int, int], None] | None = None,
-                    keep: set[tuple[str, str, int, int, int]] | None = None):
+                    keep: set[tuple[str, str, int, int, int]] | None = None, recorded: bool = False):
     """metrics.csv rows of every finished trial, and the (telemetry, events) of the trials in ``keep``.
 
-    ``keep`` holds (participant, condition, P, V, trial) keys whose data the timelines need.
+    ``keep`` holds (participant, condition, P, V, trial) keys whose data the timelines need. With
+    ``recorded`` the metrics a trial stored in its trial.json (computed by the same
+    :func:`~rgc.analysis.metrics.trial_metrics` when it ended; the ratio re-derived under the
+    configured rule) are used and only the ``keep`` trials' telemetry is read; otherwise every
+    trial's metrics are recomputed from its telemetry and events.
     """
     rule = cfg["analysis"]["ratio_when_no_encouraging"]
     classify = default_classifier()
     trials = finished_trials(out_dir)
     rows, kept = [], {}
     for i, (d, info) in enumerate(trials):
-        tel, events = read_telemetry_columns(d), read_events(d)
-        if not n_rows(tel) and isinstance(info.get("metrics"), dict):
-            m = recorded_metrics(info["metrics"], rule)  # a trial recorded with telemetry = "none"
+        key = (info["participant"], info["condition"], int(info["P"]), int(info["V"]), int(info["trial"]))
+        stored = isinstance(info.get("metrics"), dict)
+        if recorded and stored and not (keep is not None and key in keep):
+            tel, events = None, None
+        else:
+            tel, events = read_telemetry_columns(d), read_events(d)
+        if stored and (tel is None or not n_rows(tel)):
+            m = recorded_metrics(info["metrics"], rule)  # recorded, or a trial with telemetry = "none"
         else:
             m = trial_metrics(tel, events, float(info["duration"]), bool(info["completed"]),
                               phase=info.get("phase"), ratio_rule=rule, classify=classify)
-        key = (info["participant"], info["condition"], int(info["P"]), int(info["V"]), int(info["trial"]))
         for name in METRICS + EXTRA_METRICS:
             rows.append((*key, name, m[name]))
         if keep is not None and key in keep:
@@ -174,23 +182,24 @@ def _existing_figures(fig_dir: str) -> tuple[list[str], list[str]]:
 
 
 def analyze(out_dir: str, progress: Callable[[int, int], None] | None = None,
-            jobs: int | None = None) -> dict:
+            jobs: int | None = None, recorded: bool = False) -> dict:
     """Recompute metrics, statistics, tables, figures and the report of a study folder.
 
-    ``jobs`` worker processes render the trial timelines (default: one per core; 1 = in this
-    process).
+    ``jobs`` worker processes render the figures (default: one per core; 1 = in this process).
+    ``recorded``: take each trial's metrics from its trial.json (:func:`collect_metrics`); the study
+    run does, `rgc-study analyze` does not.
     """
     out_dir = os.fspath(out_dir)
     cfg = _study_config(out_dir)
     if len(cfg["study"]["controller_modes"]) > 1:  # side by side: each mode's study, then the comparison
         from . import compare
 
-        results = {m: analyze(d, progress, jobs) for m, d in compare.mode_folders(out_dir).items()}
+        results = {m: analyze(d, progress, jobs, recorded) for m, d in compare.mode_folders(out_dir).items()}
         path = compare.write(out_dir)
         return {"summary": {"trials": sum(r["summary"]["trials"] for r in results.values())}, "report": path,
                 "modes": results}
     keys = _timeline_keys(cfg)
-    metrics, kept = collect_metrics(out_dir, cfg, progress, keep=keys)
+    metrics, kept = collect_metrics(out_dir, cfg, progress, keep=keys, recorded=recorded)
     if metrics.empty:
         raise rgc.ConfigError(f"{out_dir}: no finished trials under trials/")
     metrics.to_csv(os.path.join(out_dir, "metrics.csv"), index=False)

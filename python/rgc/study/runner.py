@@ -278,7 +278,10 @@ def run_study(cfg: Mapping[str, Any], out_dir: str, *, jobs: int | None = None,
         from rgc import analysis
 
         t0 = time.perf_counter()
-        result = analysis.analyze(out_dir, progress=Progress("analysis", 0, enabled=progress).update)
+        # The metrics each trial stored in trial.json (the same computation; `rgc-study analyze`
+        # recomputes them from the telemetry): reading 240 telemetry files took 3-6 s of one core.
+        result = analysis.analyze(out_dir, progress=Progress("analysis", 0, enabled=progress).update,
+                                  recorded=True)
         manifest["analysis_wall_s"] = round(time.perf_counter() - t0, 3)
     manifest["wall_s"] = round(time.perf_counter() - started, 3)
     write_json_atomic(os.path.join(out_dir, "manifest.json"), manifest)
