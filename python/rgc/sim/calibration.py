@@ -28,6 +28,9 @@ import rgc
 from .population import sample_participants
 
 REGIMES = ((0, 0), (0, 1), (1, 0), (1, 1))
+#: Calibration conditions: adaptive_oracle (the default), adaptive_rotated (the estimate held at each
+#: regime in turn, docs/estimator.md), and the study's adaptive, baseline and physical_only.
+CONDITIONS = ("adaptive_oracle", "adaptive_rotated", "adaptive", "baseline", "physical_only")
 
 
 def calibrate_estimator(config: Mapping[str, Any] | None = None, participants: int = 4, seed: int = 1_000_003,
@@ -55,9 +58,8 @@ def calibrate_estimator(config: Mapping[str, Any] | None = None, participants: i
         raise rgc.ConfigError(f"calibration.participants: must be >= 1, got {participants}")
     if features not in ("error_vector", "log_norms"):
         raise rgc.ConfigError(f"calibration.features: must be error_vector or log_norms, got {features!r}")
-    if condition not in ("adaptive_oracle", "baseline", "adaptive", "physical_only"):
-        raise rgc.ConfigError(f"calibration.condition: must be adaptive_oracle, adaptive, baseline or physical_only, "
-                              f"got {condition!r}")
+    if condition not in CONDITIONS:
+        raise rgc.ConfigError(f"calibration.condition: must be one of {', '.join(CONDITIONS)}, got {condition!r}")
     if not (np.isfinite(response_window_s) and response_window_s >= 0):
         raise rgc.ConfigError(f"calibration.response_window_s: must be >= 0 (0 = off), got {response_window_s}")
     if not 0.0 < response_smoothing <= 1.0:
@@ -65,12 +67,19 @@ def calibrate_estimator(config: Mapping[str, Any] | None = None, participants: i
     people = sample_participants(int(participants), int(seed), dict(population) if population else None)
     zs, labels, U_p_norms, U_v_norms, responses = [], [], [], [], []
     total, done = len(people) * len(REGIMES), 0
-    for person in people:
-        for P, V in REGIMES:
+    for j, person in enumerate(people):
+        for r_index, (P, V) in enumerate(REGIMES):
             cfg = copy.deepcopy(dict(config or {}))
             cfg["learner"] = person
             cfg.pop("ablation", None)
-            r = run_trial(condition, P, V, seed=int(seed) + 7919 * done, config=cfg)
+            run_as = condition
+            if condition == "adaptive_rotated":
+                # The estimate held at another regime in each trial: participant j in regime r has
+                # the allocation of regime (r + j) mod 4, so 4 participants cover every (true, held) pair.
+                Ph, Vh = REGIMES[(r_index + j) % len(REGIMES)]
+                cfg["ablation"] = {"estimator": "fixed", "P_hat": float(Ph), "V_hat": float(Vh)}
+                run_as = "adaptive_fixed"
+            r = run_trial(run_as, P, V, seed=int(seed) + 7919 * done, config=cfg)
             tel = r.telemetry
             # The filter's view: samples at its rate (telemetry rows are every decimation-th tick).
             step = max(1, int(round((1.0 / rate_hz) / max(np.median(np.diff(tel["t"].to_numpy())), 1e-9))))
