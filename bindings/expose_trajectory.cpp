@@ -182,6 +182,8 @@ RGC_EXPOSE(trajectory, 10) {
       .def_readwrite("reversal_s", &PassOptions::reversal_s, "[s] how far s* must move back to count as a turn")
       .def_readwrite("reversal_speed_m_s", &PassOptions::reversal_speed_m_s,
                      "[m/s] the hand moving against the pass faster than this turns it (0: off)")
+      .def_readwrite("undo_turn_window_s", &PassOptions::undo_turn_window_s,
+                     "[s] a turn is undone when the hand goes on the old way within this (0 = final; issue 12)")
       .def_readwrite("reversal_updates", &PassOptions::reversal_updates,
                      "consecutive updates of that reversal needed (0: off)");
 

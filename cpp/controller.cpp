@@ -349,7 +349,8 @@ void GuidanceController::step(const Measurement& in, ControllerOutput& out) noex
   out.progress = prog.progress;
   out.completed = prog.completed;
   if (prog.completed) status |= kStatusCompleted;
-  if (prog.progress >= progress_mark_ + ends.stall_progress || prog.completed) {
+  // (a turn undone by the pass tracker lowers the progress: the mark follows it down)
+  if (prog.progress >= progress_mark_ + ends.stall_progress || prog.completed || prog.progress < progress_mark_) {
     progress_mark_ = prog.progress;
     progress_mark_t_ = t_;
   }

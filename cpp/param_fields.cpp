@@ -328,6 +328,8 @@ const std::vector<Entry<PassOptions>>& passes_fields() {
       real("passes", "reversal_speed_m_s", &B::reversal_speed_m_s, "m/s", nonnegative(),
            "the hand's speed against the pass that turns it (0: off)"),
       integer("passes", "reversal_updates", &B::reversal_updates, at_least(0), "for this many consecutive ticks"),
+      real("passes", "undo_turn_window_s", &B::undo_turn_window_s, "s", nonnegative(),
+           "a turn is undone if the hand goes on the old way within this much path (0: final)"),
   };
   return t;
 }

@@ -733,6 +733,10 @@ PassTracker::PassTracker(double duration_s, PassOptions options)
   if (options.reversal_updates < 0) {
     throw ConfigError("PassOptions.reversal_updates must be >= 0, got " + std::to_string(options.reversal_updates));
   }
+  if (!(options.undo_turn_window_s >= 0.0) || !std::isfinite(options.undo_turn_window_s)) {
+    throw ConfigError("PassOptions.undo_turn_window_s must be finite and >= 0 (0 = a turn is final), got " +
+                      std::to_string(options.undo_turn_window_s));
+  }
   if (!(options.reversal_s > 0.0) || !std::isfinite(options.reversal_s)) {
     throw ConfigError("PassOptions.reversal_s must be finite and > 0, got " + std::to_string(options.reversal_s));
   }
@@ -752,6 +756,9 @@ void PassTracker::reset() noexcept {
   progress_ = ExerciseProgress{};
   s_extreme_ = 0.0;
   reversed_updates_ = 0;
+  turn_by_reversal_ = false;
+  before_turn_ = ExerciseProgress{};
+  s_turn_ = 0.0;
 }
 
 const ExerciseProgress& PassTracker::update(double s_star) noexcept {
@@ -766,12 +773,31 @@ const ExerciseProgress& PassTracker::update(double s_star, double v_along_m_s) n
   const double v_pass = progress_.outward ? v_along_m_s : -v_along_m_s;
   const bool against = options_.reversal_speed_m_s > 0.0 && v_pass < -options_.reversal_speed_m_s;
   reversed_updates_ = against ? reversed_updates_ + 1 : 0;
-  const bool hand_reversed = options_.reversal_updates > 0 && reversed_updates_ >= options_.reversal_updates;
+  bool hand_reversed = options_.reversal_updates > 0 && reversed_updates_ >= options_.reversal_updates;
+  if (turn_by_reversal_) {
+    // After a turn (by an end tolerance or by reversal): undone if the hand goes on the old way
+    // beyond the turn point; final once s* has come undo_turn_window_s back along the new pass.
+    const double w = options_.undo_turn_window_s;
+    const bool in_zone = progress_.outward ? s <= s_turn_ + w : s >= s_turn_ - w;
+    const bool beyond = progress_.outward ? s < s_turn_ - options_.reversal_s : s > s_turn_ + options_.reversal_s;
+    if (!in_zone) {
+      turn_by_reversal_ = false;
+    } else if (hand_reversed && beyond) {
+      progress_ = before_turn_;  // back to the pass it was on (progress too: the turn was not made)
+      s_extreme_ = s;
+      reversed_updates_ = 0;
+      hand_reversed = false;  // the hand moves along the restored pass
+      turn_by_reversal_ = false;
+    }
+  }
   if (progress_.outward) {
     s_extreme_ = std::max(s_extreme_, s);
     const bool reversed = s_extreme_ >= s_reversal_out_ &&
                           (s < s_extreme_ - options_.reversal_s || hand_reversed);
     if (s >= s_turn_out_ || reversed) {
+      turn_by_reversal_ = options_.undo_turn_window_s > 0.0;
+      before_turn_ = progress_;
+      s_turn_ = s;
       progress_.outward = false;  // full extension (or the person turned): back along gamma reversed
       s_extreme_ = s;
       reversed_updates_ = 0;
@@ -781,6 +807,9 @@ const ExerciseProgress& PassTracker::update(double s_star, double v_along_m_s) n
     const bool reversed = s_extreme_ <= s_reversal_back_ &&
                           (s > s_extreme_ + options_.reversal_s || hand_reversed);
     if (s <= s_turn_back_ || reversed) {
+      turn_by_reversal_ = options_.undo_turn_window_s > 0.0;
+      before_turn_ = progress_;
+      s_turn_ = s;
       ++progress_.repetition;  // back at the start: one out-and-back repetition done
       progress_.outward = true;
       s_extreme_ = s;

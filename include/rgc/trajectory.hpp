@@ -169,6 +169,12 @@ struct PassOptions {
   /// reversal_updates consecutive updates. The s* rule above stays as the fallback. 0 = off.
   double reversal_speed_m_s = 0.02;
   int reversal_updates = 5;
+  /// [s] A turn (by an end tolerance or by reversal) is undone when the hand goes on the old way
+  /// (moving along the old pass faster than reversal_speed_m_s for reversal_updates updates, with s*
+  /// more than reversal_s beyond where it turned) before s* has come this far back along the new
+  /// pass (not in the paper; issue 12: a brief reversal turned the pass 1-2 s before the hand
+  /// turned, the robot pulled against it and the trial stalled). 0 = a turn is final.
+  double undo_turn_window_s = 1.0;
 };
 
 /// Turns the stream of s* into passes and repetitions (allocation-free).
@@ -198,6 +204,9 @@ class PassTracker {
   double s_reversal_back_;  // [s] back: once s* has come below this
   double s_extreme_ = 0.0;  // [s] furthest s* of the current pass
   int reversed_updates_ = 0;  // consecutive updates with the hand moving against the pass
+  bool turn_by_reversal_ = false;   // the current pass began with a turn by reversal (undo_false_turns)
+  ExerciseProgress before_turn_{};  // the progress just before that turn
+  double s_turn_ = 0.0;             // [s] s* at that turn
   ExerciseProgress progress_;
 };
 

@@ -257,3 +257,40 @@ TEST(PassTracker, OutAndBackRepetitions) {
   EXPECT_EQ(flips, 6);
   EXPECT_THROW(rgc::PassTracker(0.0), rgc::ConfigError);
 }
+
+// Issue 12: a brief reversal near the end turned the pass while the person went on; the turn is
+// undone (direction and progress back to the old pass) when the hand goes on the old way beyond
+// the turn point within undo_turn_window_s; a real turn stays; with the window 0 every turn is final.
+TEST(PassTracker, ATurnIsUndoneWhenTheHandGoesOnTheOldWay) {
+  for (double window : {1.0, 0.0}) {
+    rgc::PassOptions o;
+    o.repetitions = 2;
+    o.undo_turn_window_s = window;
+    rgc::PassTracker tr(5.0, o);
+    rgc::test::MallocCounter count;
+    for (int i = 0; i <= 400; ++i) tr.update(0.01 * i, 0.05);  // outward to s = 4 (past 75 %)
+    const double before = tr.progress().progress;
+    ASSERT_TRUE(tr.progress().outward);
+    for (int i = 0; i < 10; ++i) tr.update(4.0, -0.05);  // 10 updates of reversal: the pass turns
+    ASSERT_FALSE(tr.progress().outward);
+    const double turned = tr.progress().progress;
+    EXPECT_GT(turned, before + 0.05);  // the turn counted the back pass as begun
+    for (int i = 1; i <= 50; ++i) tr.update(4.0 + 0.01 * i, 0.05);  // the hand goes on outward
+    if (window > 0.0) {
+      EXPECT_TRUE(tr.progress().outward);
+      // The turn's progress is taken back: that of the outward pass at s = 4.5, 0.5 * 4.5 / 5 / 2.
+      EXPECT_NEAR(tr.progress().progress, 0.225, 1e-12);
+      EXPECT_LT(tr.progress().progress, turned);
+      for (int i = 1; i <= 50; ++i) tr.update(4.5 + 0.01 * i, 0.05);  // to the end: a real turn
+      EXPECT_FALSE(tr.progress().outward);
+      for (int i = 1; i <= 200; ++i) tr.update(5.0 - 0.01 * i, -0.05);  // and back: it stays
+      EXPECT_FALSE(tr.progress().outward);
+    } else {
+      EXPECT_FALSE(tr.progress().outward);
+    }
+    EXPECT_EQ(count.allocations(), 0u);
+  }
+  rgc::PassOptions bad;
+  bad.undo_turn_window_s = -1.0;
+  EXPECT_THROW(rgc::PassTracker(5.0, bad), rgc::ConfigError);
+}

@@ -144,8 +144,11 @@ class PassDirection:
         self.rev_s = float(passes.get("reversal_s", 0.2))
         self.rev_speed = float(passes.get("reversal_speed_m_s", 0.0))
         self.rev_updates = int(passes.get("reversal_updates", 0))
+        self.undo_w = float(passes.get("undo_turn_window_s", 0.0))
         self.outward, self.repetition, self.completed, self.extreme = True, 0, False, 0.0
         self.against = 0
+        self.by_reversal, self.before, self.s_turn = False, None, 0.0
+        self.undone = False  # set by update when it undid a turn (the controller's progress follows)
 
     def copy(self) -> "PassDirection":
         c = copy.copy(self)
@@ -158,13 +161,25 @@ class PassDirection:
             v_pass = v_along if self.outward else -v_along
             self.against = self.against + 1 if (self.rev_speed > 0.0 and v_pass < -self.rev_speed) else 0
             hand = self.rev_updates > 0 and self.against >= self.rev_updates
+            self.undone = False
+            if self.by_reversal:  # a turn by reversal: undone if the hand goes on the old way
+                in_zone = s <= self.s_turn + self.undo_w if self.outward else s >= self.s_turn - self.undo_w
+                beyond = s < self.s_turn - self.rev_s if self.outward else s > self.s_turn + self.rev_s
+                if not in_zone:
+                    self.by_reversal = False
+                elif hand and beyond:
+                    self.outward, self.repetition, self.completed = self.before
+                    self.extreme, self.against, self.by_reversal, self.undone = s, 0, False, True
+                    hand = False
             if self.outward:
                 self.extreme = max(self.extreme, s)
                 if s >= self.turn_out or (self.extreme >= self.rev_out and (s < self.extreme - self.rev_s or hand)):
+                    self.by_reversal, self.before, self.s_turn = self.undo_w > 0, (True, self.repetition, False), s
                     self.outward, self.extreme, self.against = False, s, 0
             else:
                 self.extreme = min(self.extreme, s)
                 if s <= self.turn_back or (self.extreme <= self.rev_back and (s > self.extreme + self.rev_s or hand)):
+                    self.by_reversal, self.before, self.s_turn = self.undo_w > 0, (False, self.repetition, False), s
                     self.repetition += 1
                     self.outward, self.extreme, self.against = True, s, 0
                     self.completed = self.repetition >= self.repetitions
@@ -329,7 +344,11 @@ class ControllerOracle:
         p_s, gd, _, _ = self.spline.evaluate(min(max(s, 0.0), self.spline.duration))
         speed = float(np.linalg.norm(gd))
         v_along = float(xd @ gd) / speed if speed > 1e-9 else 0.0
+        turns_before = (self.passes.outward, self.passes.repetition)
+        progress_before = getattr(self, "_progress", 0.0)
         direction = self.passes.update(s, v_along)
+        if (self.passes.outward, self.passes.repetition) != turns_before and not self.passes.undone:
+            self._progress_before_turn = progress_before
         # reference lead at the slow ends while the hand stays still
         en = self.p["ends"]
         slow = speed < self.slow_speed
@@ -349,9 +368,11 @@ class ControllerOracle:
         else:
             sc = min(max(s, 0.0), pr.duration)
             within = 0.5 * sc / pr.duration if pr.outward else 0.5 + 0.5 * (1.0 - sc / pr.duration)
+            if pr.undone:  # a turn undone: the progress high-water mark goes back to before it
+                self._progress = self._progress_before_turn
             progress = max(getattr(self, "_progress", 0.0), min(max((pr.repetition + within) / pr.repetitions, 0.0), 1.0))
         self._progress = progress
-        if progress >= self.mark + en["stall_progress"] or pr.completed:
+        if progress >= self.mark + en["stall_progress"] or pr.completed or progress < self.mark:
             self.mark, self.mark_t = progress, self.t
         stalled = (not pr.completed) and self.t - self.mark_t >= en["stall_time_s"]
         e, ed = x_ref - x, xd_ref - xd                 # Eqs. (7)-(8)
