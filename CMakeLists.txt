@@ -28,6 +28,13 @@ add_library(rgc_core STATIC ${RGC_CORE_SOURCES})
 add_library(rgc::core ALIAS rgc_core)
 target_compile_features(rgc_core PUBLIC cxx_std_17)
 set_target_properties(rgc_core PROPERTIES POSITION_INDEPENDENT_CODE ON CXX_EXTENSIONS OFF)
+# rgc_core is position-independent for the Python module. With GCC's default semantic interposition
+# every call between its own out-of-line functions then goes through the PLT and is never inlined
+# (perf of a simulated trial: ReferenceTrajectory::eval_segment@plt, segment_of@plt). Nothing
+# interposes rgc's symbols, so the compiler may assume so (Clang does by default). issue 13 item 6.
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  target_compile_options(rgc_core PRIVATE -fno-semantic-interposition)
+endif()
 target_include_directories(rgc_core PUBLIC ${PROJECT_SOURCE_DIR}/include PRIVATE ${PROJECT_SOURCE_DIR}/cpp)
 target_include_directories(rgc_core SYSTEM PUBLIC ${orocos_kdl_INCLUDE_DIRS} ${urdfdom_INCLUDE_DIRS})
 target_link_libraries(rgc_core PUBLIC Eigen3::Eigen ${orocos_kdl_LIBRARIES} ${urdfdom_LIBRARIES} Threads::Threads

@@ -463,7 +463,15 @@ void ReferenceTrajectory::set_projection_options(const ProjectionOptions& option
   build_scan();
 }
 
-int ReferenceTrajectory::segment_of(double s) const noexcept {
+// segment_of and eval_segment are the inner loop of the projection (several calls per tick, 17 per
+// searched interval): always inlined (perf of a simulated trial: 11 % of the C++ time as calls).
+#if defined(__GNUC__)
+#define RGC_HOT_INLINE inline __attribute__((always_inline))
+#else
+#define RGC_HOT_INLINE inline
+#endif
+
+RGC_HOT_INLINE int ReferenceTrajectory::segment_of(double s) const noexcept {
   const int last = static_cast<int>(knots_.size()) - 2;
   if (!(s < knots_[last + 1])) return last;
   if (!(s > 0.0)) return 0;
@@ -478,7 +486,7 @@ int ReferenceTrajectory::segment_of(double s) const noexcept {
   return std::clamp(k, 0, last);
 }
 
-void ReferenceTrajectory::eval_segment(int k, double s, Vec3& p, Vec3& v, Vec3& a) const noexcept {
+RGC_HOT_INLINE void ReferenceTrajectory::eval_segment(int k, double s, Vec3& p, Vec3& v, Vec3& a) const noexcept {
   // Eq. (47): gamma(s) = c0 + c1 u + c2 u^2 + c3 u^3, gamma'(s) and gamma''(s) analytic.
   const double u = s - knots_[k];
   const double* c = packed_.data() + 12 * k;
