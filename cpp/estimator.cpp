@@ -204,6 +204,7 @@ EstimatorParams EstimatorParams::paper_defaults() {
 
 EstimatorParams EstimatorParams::prototype_defaults() {
   EstimatorParams p;
+  p.max_estimate_rate = 0.0;  // the prototype had no rate limit (its own smoothing: output_smoothing_rate)
   p.features = ObservationFeatures::LogNorms;
   p.labeling = TableLabeling::Prototype;
   p.transition_input = TransitionInput::Prototype;

@@ -71,8 +71,9 @@ struct EstimatorParams {
   /// [s] first-order low-pass of the observation z before the likelihoods (0 = off).
   double observation_time_constant_s = 0.0;
   /// [1/s] P_hat and V_hat move by at most this per second (a minimum time of 1/rate for a full
-  /// switch: the estimate cannot chatter faster than a person changes behaviour). 0 = off.
-  double max_estimate_rate = 0.0;
+  /// switch: the estimate cannot chatter faster than a person changes behaviour). 0 = off (the
+  /// paper, the prototype). Default 0.5 (docs/estimator.md: measured in closed loop).
+  double max_estimate_rate = 0.5;
   /// [N] the transition inputs |U_p|, |U_v| are clamped to [0, max] (the range the transition
   /// model was identified on). 0 = off.
   double max_U_p_N = 0.0;

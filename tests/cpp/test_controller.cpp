@@ -43,6 +43,7 @@ ControllerParams paper_laws() {
   ControllerParams p;
   p.force_filter.kind = rgc::ForceFilter::None;
   p.force_limit.enabled = false;
+  p.estimator.max_estimate_rate = 0.0;  // Eqs. (20)-(21) as the marginals
   return p;
 }
 

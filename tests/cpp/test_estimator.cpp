@@ -44,7 +44,8 @@ double gaussian_pdf_diag(const EstimatorParams& p, int i, const EstimatorInput& 
 }  // namespace
 
 TEST(Estimator, OneStepMatchesDirectBayesRule) {
-  const EstimatorParams p = EstimatorParams::paper_defaults();
+  EstimatorParams p = EstimatorParams::paper_defaults();
+  p.max_estimate_rate = 0.0;  // P_hat, V_hat as the marginals of Eqs. (20)-(21)
   ComplianceEstimator est(p);
   std::mt19937 rng(1);
   Eigen::Vector4d pi = Eigen::Vector4d::Constant(0.25);
