@@ -102,10 +102,16 @@ def load_safety_params(table: Mapping[str, Any] | None, section: str = "safety",
     return p
 
 
-def override_record(params: "_core.SafetyParams", override_safety_limits: bool, stream=sys.stderr) -> dict:
+_STDERR = object()  # override_record's default stream: sys.stderr as it is at the call
+
+
+def override_record(params: "_core.SafetyParams", override_safety_limits: bool, stream: Any = _STDERR) -> dict:
     """What trial.json records about the ceilings: ``{"override_safety_limits": bool,
     "safety_beyond_ceilings": [...]}``; with the override and a value beyond its ceiling, one
-    warning line per value is printed on ``stream``."""
+    warning line per value is printed on ``stream`` (default: the current ``sys.stderr``, looked up
+    at the call, not at import: a stream captured at import may be closed by then; None: silent)."""
+    if stream is _STDERR:
+        stream = sys.stderr
     beyond = list(params.beyond_ceilings())
     if override_safety_limits and beyond and stream is not None:
         for item in beyond:
