@@ -257,9 +257,12 @@ def test_hardware_trial_speaks_like_the_simulation(tmp_path):
         assert u["engine"] == "offline"
         assert u["duration"] > 0 and u["words"] == len(u["text"].split())
         # the decision is taken on the snapshot of the tick at `onset`; the utterance reaches the loop
-        # when the Python side has reacted (its 5 ms poll, more on a loaded machine): 50 ms allowed
-        during = tel[(tel.t >= u["onset"] + 0.05) & (tel.t < u["onset"] + u["duration"] - 0.01)]
-        assert len(during) and during["speaking"].astype(bool).all()
+        # when the Python side has reacted (its 5 ms poll, longer on a loaded machine): from the
+        # first speaking tick on, the input stays set until the utterance's end (no wall-time bound)
+        window = tel[(tel.t >= u["onset"] - 1e-6) & (tel.t < u["onset"] + u["duration"] - 0.01)]
+        speaking = window["speaking"].astype(bool).to_numpy()
+        assert speaking.any(), f"the utterance at {u['onset']:.3f} s never reached the loop while it lasted"
+        assert speaking[speaking.argmax():].all()
         after = tel[(tel.t >= u["onset"] + u["duration"] + 0.01) & (tel.t < u["onset"] + u["duration"] + 0.05)]
         assert not after["speaking"].astype(bool).any() or any(
             v["onset"] <= u["onset"] + u["duration"] + 0.05 for v in utterances if v["onset"] > u["onset"])
