@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from estimate_support import full_swings
 
 from rgc.sim import calibrate_estimator, run_trial, sample_participants
 
@@ -33,17 +34,6 @@ def trial(condition, P, V, person, estimator=None, seconds=20.0, **sim):
 
 def vec(tel, name):
     return tel[[f"{name}_x", f"{name}_y", f"{name}_z"]].to_numpy()
-
-
-def full_swings(x):
-    """Swings of an estimate from below 0.25 to above 0.75 or back."""
-    n, side = 0, None
-    for v in x:
-        s = "lo" if v < 0.25 else ("hi" if v > 0.75 else None)
-        if s is not None and side is not None and s != side:
-            n += 1
-        side = s or side
-    return n
 
 
 @pytest.mark.parametrize("P,V", [(1, 1), (0, 1), (1, 0)])

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from estimate_support import full_swings
 
 import rgc
 from rgc.reference.estimator import FilterOracle, OracleParams, fractional_power, table_to_rgc_order
@@ -256,17 +257,6 @@ def test_closed_loop_options_match_the_oracle():
             assert est.V_hat == pytest.approx(oracle.V_hat, abs=1e-9)
 
 
-def full_switches(x):
-    """Swings of the estimate from below 0.25 to above 0.75 or back."""
-    n, side = 0, None
-    for v in x:
-        s = "lo" if v < 0.25 else ("hi" if v > 0.75 else None)
-        if s is not None and side is not None and s != side:
-            n += 1
-        side = s or side
-    return n
-
-
 def test_rate_limit_bounds_the_switches_per_second():
     # Observations that jump between those of (0,0) and (1,1) every 0.3 s: the paper's filter
     # follows every jump (P_hat swings fully ~3 times a second); with max_estimate_rate = 1 /s a
@@ -284,7 +274,7 @@ def test_rate_limit_bounds_the_switches_per_second():
             z = rng.multivariate_normal(np.asarray(params.mean[st]), np.asarray(params.covariance[st]))
             est.filter_step(0.01, rgc.EstimatorInput(e=z[:3], ed=z[3:], U_p_prev=[1.0, 0, 0], U_v_prev=[0, 0.5, 0]))
             P.append(est.P_hat)
-        counts[label] = full_switches(P) / 20.0
+        counts[label] = full_swings(P) / 20.0
         assert np.max(np.abs(np.diff(P))) <= (rate * 0.01 + 1e-12 if rate else 1.0)
     assert counts["limited"] <= 2.0 and counts["paper"] > counts["limited"], counts
 

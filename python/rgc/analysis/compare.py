@@ -325,9 +325,4 @@ def write(out_dir: str) -> str:
         f"timelines: {links}.</p>",
         "</body></html>",
     ]
-    path = os.path.join(out_dir, "report.html")
-    tmp = path + ".tmp"
-    with open(tmp, "w", encoding="utf-8") as f:
-        f.write("\n".join(html))
-    os.replace(tmp, path)
-    return path
+    return _report.write_html(out_dir, html)

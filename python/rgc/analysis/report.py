@@ -328,6 +328,17 @@ def missing_html(manifest: Mapping[str, Any]) -> str:
             f"same --out runs them again):</p><ul>{items}</ul>")
 
 
+def write_html(out_dir: str, html: list[str]) -> str:
+    """Write the page's parts to OUT_DIR/report.html through a temporary file and a rename (a reader
+    never sees half a page); returns the path."""
+    path = os.path.join(out_dir, "report.html")
+    tmp = path + ".tmp"
+    with open(tmp, "w", encoding="utf-8") as f:
+        f.write("\n".join(html))
+    os.replace(tmp, path)
+    return path
+
+
 def build(out_dir: str, table_rows: pd.DataFrame, hyps: list[Mapping[str, Any]], figures: list[str],
           timelines: list[str], ablation_notes: list[str], summary: Mapping[str, Any],
           metrics: pd.DataFrame | None = None, cfg: Mapping[str, Any] | None = None) -> str:
@@ -379,9 +390,4 @@ def build(out_dir: str, table_rows: pd.DataFrame, hyps: list[Mapping[str, Any]],
     html += ["<h2>Versions</h2>", provenance_html(out_dir, manifest, firsts),
              "<h2>Configuration used</h2>", config_html(out_dir, cfg, firsts),
              "</body></html>"]
-    path = os.path.join(out_dir, "report.html")
-    tmp = path + ".tmp"
-    with open(tmp, "w", encoding="utf-8") as f:
-        f.write("\n".join(html))
-    os.replace(tmp, path)
-    return path
+    return write_html(out_dir, html)
