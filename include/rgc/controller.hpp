@@ -111,7 +111,7 @@ struct ForceFilterParams {
   double cutoff_hz = 10.0;             ///< [Hz] FirstOrder, > 0
   double ewma_time_constant_s = 0.75;  ///< [s] Ewma (notes, "Force sensing"), > 0
   double deadband_N = 2.0;             ///< [N] Ewma: |f| < d maps to max(0, 2|f| - d), >= 0
-  /// 	hrows ConfigError naming "force_filter.<field>".
+  /// \throws ConfigError naming "force_filter.<field>".
   void validate() const;
 };
 
@@ -125,7 +125,7 @@ struct ForceLimitParams {
   double knee_fraction = 0.6;    ///< [1] identity below knee * limit, tanh approach above; in (0, 1)
   double give_way_time_s = 1.0;  ///< [s] time constant of the cancellation gain's decay while beyond the limit, > 0
   double recover_time_s = 3.0;   ///< [s] time constant of its recovery, > 0
-  /// 	hrows ConfigError naming "force_limit.<field>".
+  /// \throws ConfigError naming "force_limit.<field>".
   void validate() const;
 };
 
@@ -144,7 +144,7 @@ struct EndParams {
   /// `stalled` is set when progress has not grown by stall_progress within stall_time_s.
   double stall_time_s = 10.0;     ///< [s] > 0
   double stall_progress = 0.01;   ///< [1] in (0, 1)
-  /// 	hrows ConfigError naming "ends.<field>".
+  /// \throws ConfigError naming "ends.<field>".
   void validate() const;
 };
 
