@@ -10,6 +10,7 @@
 
 #include "rgc/error.hpp"
 #include "support/malloc_counter.hpp"
+#include "support/test_admittance.hpp"
 #include "support/reference_paths.hpp"
 #include "rgc/sim/learner.hpp"
 
@@ -20,8 +21,9 @@ using rgc::MemoryPath;
 using rgc::SimulatedLearner;
 using rgc::Vec3;
 
-constexpr double kM = 2.0;    // [kg] admittance mass, Eq. (51)
-constexpr double kB = 17.7;   // [N s/m] admittance damping, Eq. (54)
+using rgc::test::Admittance;  // the robot: support/test_admittance.hpp
+using rgc::test::kB;
+using rgc::test::kM;
 constexpr double kDt = 0.002; // [s] 500 Hz
 
 // One pass of the built-in exercise's sweep (support/reference_paths.hpp): 100 Hz samples of one forward pass.
@@ -60,15 +62,6 @@ LearnerParams quiet() {
   p.tremor_rms_N = 0.0;
   return p;
 }
-
-// The robot: M xdd + B xd = F_h + F_ext (Eq. 2 with U_p = F_ext), semi-implicit Euler.
-struct Admittance {
-  Vec3 x, v = Vec3::Zero(), F = Vec3::Zero();
-  void step(const Vec3& force, double dt) {
-    v += dt * (force - kB * v) / kM;
-    x += dt * v;
-  }
-};
 
 // Closed loop of learner and admittance; ext(t) is an external force on the robot [N].
 // Records x after each step.

@@ -14,6 +14,16 @@ def random_input(rng, scale=1.0):
                 U_p_prev=rng.normal(0, 1.5, 3), U_v_prev=rng.normal(0, 0.5, 3), speaking=bool(rng.random() < 0.3))
 
 
+def step_and_compare(est, oracle, dt, inp):
+    """One filter step of rgc and of the NumPy oracle on the same input; their beliefs and
+    estimates agree to 1e-9."""
+    est.filter_step(dt, rgc.EstimatorInput(**inp))
+    oracle.step(dt, **inp)
+    np.testing.assert_allclose(est.belief, oracle.belief, atol=1e-9, rtol=0)
+    assert est.P_hat == pytest.approx(oracle.P_hat, abs=1e-9)
+    assert est.V_hat == pytest.approx(oracle.V_hat, abs=1e-9)
+
+
 @pytest.mark.parametrize("which", ["paper", "prototype"])
 def test_filter_matches_numpy_oracle_on_random_sequences(which):
     params = getattr(rgc.EstimatorParams, f"{which}_defaults")()
@@ -24,11 +34,7 @@ def test_filter_matches_numpy_oracle_on_random_sequences(which):
         for k in range(300):
             dt = float(rng.choice([0.01, 0.002, 0.004, 0.013]))  # r != 1 exercises T^(dt/0.01)
             inp = random_input(rng, scale=float(rng.choice([0.3, 1.0, 3.0])))
-            est.filter_step(dt, rgc.EstimatorInput(**inp))
-            oracle.step(dt, **inp)
-            np.testing.assert_allclose(est.belief, oracle.belief, atol=1e-9, rtol=0)
-            assert est.P_hat == pytest.approx(oracle.P_hat, abs=1e-9)
-            assert est.V_hat == pytest.approx(oracle.V_hat, abs=1e-9)
+            step_and_compare(est, oracle, dt, inp)
 
 
 def test_likelihoods_and_transitions_match_oracle():
@@ -250,11 +256,7 @@ def test_closed_loop_options_match_the_oracle():
         for k in range(400):
             dt = float(rng.choice([0.01, 0.004]))
             inp = random_input(rng, scale=float(rng.choice([0.3, 1.0, 3.0])))
-            est.filter_step(dt, rgc.EstimatorInput(**inp))
-            oracle.step(dt, **inp)
-            np.testing.assert_allclose(est.belief, oracle.belief, atol=1e-9, rtol=0)
-            assert est.P_hat == pytest.approx(oracle.P_hat, abs=1e-9)
-            assert est.V_hat == pytest.approx(oracle.V_hat, abs=1e-9)
+            step_and_compare(est, oracle, dt, inp)
 
 
 def test_rate_limit_bounds_the_switches_per_second():
@@ -323,9 +325,7 @@ def test_instruction_response_matches_the_oracle():
         oracle = FilterOracle(OracleParams.of(params))
         held_seen = 0
         for inp in speech_stream(rng, 600):
-            est.filter_step(0.01, rgc.EstimatorInput(**inp))
-            oracle.step(0.01, **inp)
-            np.testing.assert_allclose(est.belief, oracle.belief, atol=1e-9, rtol=0)
+            step_and_compare(est, oracle, 0.01, inp)
             h_o = oracle._response.held
             assert (np.isnan(est.held_response) and np.isnan(h_o)) or est.held_response == pytest.approx(h_o, abs=1e-12)
             held_seen += np.isfinite(h_o)
